@@ -1,0 +1,47 @@
+# Fixed-base Franka Panda: panda_link0 at the world origin.
+# One file drives the three nodes (--ros-args --params-file) and the lock-step runner.
+hmppi_sim:
+  ros__parameters:
+    robot: fixed
+    physics_rate: 1000.0      # Hz
+    gravity: 9.81             # m/s^2 (the report used 0.0 for fixed-base runs)
+    joint_damping: 0.0        # PyBullet joint damping
+    link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
+    initial_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # rad
+    ee_pose_rate: 100.0       # Hz
+    command_timeout: 0.05     # s, hold the arm when commands stop
+    max_push_force: 200.0     # N
+    max_push_duration: 5.0    # s
+    push:
+      link: panda_hand
+      force: [0.0, 0.0, -30.0]  # N, world frame
+      torque: [0.0, 0.0, 0.0]   # N*m
+      duration: 0.2             # s
+
+hmppi_planner:
+  ros__parameters:
+    use_sim_time: true
+    robot: fixed
+    mode: hierarchical        # or single_level (the report's STORM baseline)
+    rate: 10.0                # Hz
+    num_samples: 1000         # K
+    horizon: 20               # H
+    time_grid: nonuniform     # STORM's grid: dt for half the horizon, then up to max_dt
+    dt: 0.02                  # s
+    max_dt: 0.2               # s
+    goal_position: [0.5, 0.2, 0.4]            # m, world
+    goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
+    costs: [pose, equilibrium, joint_limits, stop, velocity]
+    pose:
+      position_weight: 100.0  # 1/m
+      orientation_weight: 15.0
+
+hmppi_controller:
+  ros__parameters:
+    use_sim_time: true
+    robot: fixed
+    rate: 200.0               # Hz
+    num_samples: 500          # K
+    horizon: 2                # H
+    dt: 0.02                  # s
+    costs: [energy, joint_limits, velocity]

@@ -1,0 +1,38 @@
+# Franka Panda on a 4-wheel steerable holonomic base (TidyBot++-like), base starts at the
+# origin facing +x. Gravity is on, as in the report's mobile experiments.
+hmppi_sim:
+  ros__parameters:
+    robot: mobile
+    physics_rate: 1000.0      # Hz
+    gravity: 9.81             # m/s^2
+    initial_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # rad
+    initial_base: [0.0, 0.0, 0.0]   # x m, y m, yaw rad
+    ee_pose_rate: 100.0       # Hz
+    command_timeout: 0.05     # s
+    push:
+      link: panda_hand
+      force: [0.0, 0.0, -30.0]  # N
+      duration: 0.2             # s
+
+hmppi_planner:
+  ros__parameters:
+    use_sim_time: true
+    robot: mobile
+    mode: hierarchical
+    rate: 10.0                # Hz
+    num_samples: 1000         # K
+    horizon: 20               # H
+    arm_mount: [0.0, 0.0, 0.34]   # m, panda_link0 in base_link
+    goal_position: [2.0, 0.5, 0.6]            # m, world: outside the arm's reach at start
+    goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
+    costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination]
+
+hmppi_controller:
+  ros__parameters:
+    use_sim_time: true
+    robot: mobile
+    rate: 200.0               # Hz
+    num_samples: 500          # K
+    horizon: 2                # H
+    arm_mount: [0.0, 0.0, 0.34]   # m
+    costs: [energy, joint_limits, velocity]

@@ -1,0 +1,567 @@
+"""Configuration dataclasses shared by the nodes, the lock-step runner and the tests.
+
+One dataclass per component. Each field carries its ROS parameter description, unit and valid
+range in ``metadata``; nested dataclasses become dotted ROS parameter names (``pose.weight``).
+The YAML files use the ROS ``node_name: ros__parameters:`` form, so the same file feeds
+``--ros-args --params-file`` and :func:`load_config`.
+"""
+
+from dataclasses import dataclass, field, fields, is_dataclass, MISSING
+import math
+from pathlib import Path
+import typing
+
+import yaml
+
+READY_Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+
+# Franka spec limits (DESIGN §4); the URDF's <limit> values are wider.
+Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
+Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
+QD_MAX = [2.175] * 4 + [2.61] * 3
+TAU_MAX = [87.0] * 4 + [12.0] * 3
+
+ROBOTS = ('fixed', 'mobile')
+DEVICES = ('cpu', 'cuda', 'auto')
+DTYPES = ('float32', 'float64')
+
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, of the wrong type or out of range."""
+
+
+def param(default, description, unit='', lo=None, hi=None, choices=None, length=None):
+    """Declare a config field with its ROS parameter metadata.
+
+    :param default: default value (lists are copied per instance)
+    :param description: one line shown by ``ros2 param describe``
+    :param unit: physical unit, shown in the description
+    :param lo: inclusive lower bound for numbers (every element for lists)
+    :param hi: inclusive upper bound for numbers (every element for lists)
+    :param choices: allowed values for strings (every element for string lists)
+    :param length: required list length
+    """
+    meta = {'description': description, 'unit': unit, 'lo': lo, 'hi': hi,
+            'choices': choices, 'length': length}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def section(cls):
+    """Declare a nested config section (a dataclass with its own defaults).
+
+    :param cls: the dataclass type of the section
+    """
+    return field(default_factory=cls, metadata={'section': True})
+
+
+# --------------------------------------------------------------------------------------------
+# Cost-term sections (eq. numbers refer to the report).
+
+@dataclass
+class PoseCostConfig:
+    """End-effector pose cost, eq. 20/21: zeta*||I - R_g^T R_c|| + xi*||R_g^T (T_c - T_g)||."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(1.0, 'overall weight', lo=0.0)
+    position_weight: float = param(100.0, 'xi, weight of the position error', '1/m', lo=0.0)
+    orientation_weight: float = param(15.0, 'zeta, weight of the rotation error', lo=0.0)
+
+
+@dataclass
+class EquilibriumCostConfig:
+    """Joint equilibrium cost, eq. 22: eta*||theta - theta_d||."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(1.0, 'eta', '1/rad', lo=0.0)
+    posture: list = param(READY_Q, 'theta_d, the equilibrium posture', 'rad', length=7)
+    joint_weights: list = param([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.5], 'per-joint weights',
+                                lo=0.0, length=7)
+
+
+@dataclass
+class BaseGoalCostConfig:
+    """Base-to-goal heuristic, eq. 23: phi*||x_base - x_goal|| (mobile only)."""
+
+    enabled: bool = param(True, 'use this cost term (ignored on a fixed base)')
+    weight: float = param(30.0, 'phi', '1/m', lo=0.0)
+    standoff: float = param(0.55, 'horizontal arm-base-to-goal distance the base aims for', 'm',
+                            lo=0.0, hi=2.0)
+
+
+@dataclass
+class JointLimitCostConfig:
+    """Soft joint position/velocity limits (STORM's bound cost), linear in the violation."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(1000.0, 'weight of the violation', lo=0.0)
+    margin: float = param(0.05, 'fraction of each half-range kept free', lo=0.0, hi=0.5)
+
+
+@dataclass
+class StopCostConfig:
+    """Brakeability: |qd| must stay below what max_deceleration can stop in the horizon left."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(100.0, 'weight of the squared excess velocity', lo=0.0)
+    max_deceleration: float = param(1.5, 'deceleration assumed for braking', 'rad/s^2', lo=0.01)
+
+
+@dataclass
+class VelocityCostConfig:
+    """Small quadratic joint-velocity damping; stops null-space drift near the goal."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(0.01, 'weight of ||qd||^2', 's^2/rad^2', lo=0.0)
+
+
+@dataclass
+class CoordinationConfig:
+    """Whole-body coordination weighting (ours, DESIGN §5): base when far, arm when near."""
+
+    enabled: bool = param(True, 'use this cost term (mobile only)')
+    weight: float = param(1.0, 'weight of the base/arm effort split', lo=0.0)
+    reach: float = param(0.75, 'comfortable arm reach from the shoulder', 'm', lo=0.1, hi=2.0)
+    sharpness: float = param(10.0, 'slope k of the logistic s = sigma(k (d/reach - 1))', lo=0.1)
+    base_effort_weight: float = param(1.0, 'base velocity penalty when the goal is near',
+                                      's^2/m^2', lo=0.0)
+    arm_effort_weight: float = param(0.5, 'arm velocity penalty when the goal is far',
+                                     's^2/rad^2', lo=0.0)
+
+
+@dataclass
+class EnergyCostConfig:
+    """Energy (potential-field) cost of Energy-MPPI, eq. 28-31: c = c_q + c_p."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(1.0, 'overall weight', lo=0.0)
+    path_weight: float = param(200.0, 'weight of c_p, distance to the reference polyline',
+                               '1/rad', lo=0.0)
+    progress_weight: float = param(20.0, 'weight of c_q, interpolated progress value phi', lo=0.0)
+    velocity_weight: float = param(0.5, 'weight of ||qd - qd_ref||^2 on the nearest segment',
+                                   lo=0.0)
+
+
+@dataclass
+class TaskPoseCostConfig(PoseCostConfig):
+    """The planner's pose cost reused by the controller at a small weight (DESIGN §5)."""
+
+    enabled: bool = param(False, 'use this cost term')
+    weight: float = param(0.05, 'overall weight (small: the reference leads)', lo=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Component configs.
+
+@dataclass
+class PushConfig:
+    """Parameters of the ``~/push`` service (Gazebo ApplyLinkWrench semantics)."""
+
+    link: str = param('panda_hand', 'link to push')
+    force: list = param([0.0, 0.0, -30.0], 'force in the world frame', 'N', length=3)
+    torque: list = param([0.0, 0.0, 0.0], 'torque in the world frame', 'N*m', length=3)
+    duration: float = param(0.2, 'push duration; < 0 continuous, 0 nothing', 's')
+
+
+@dataclass
+class SimConfig:
+    """The PyBullet world and the ``hmppi_sim`` node."""
+
+    robot: str = param('fixed', 'robot: fixed-base arm or arm on the holonomic base',
+                       choices=ROBOTS)
+    physics_rate: float = param(1000.0, 'physics step rate', 'Hz', lo=100.0, hi=10000.0)
+    gravity: float = param(9.81, 'gravity magnitude (the report used 0 for fixed base)', 'm/s^2',
+                           lo=0.0, hi=30.0)
+    joint_damping: float = param(0.0, 'PyBullet joint damping of the arm joints', lo=0.0)
+    link_damping: float = param(0.0, 'PyBullet linear/angular link damping', lo=0.0, hi=1.0)
+    initial_q: list = param(READY_Q, 'initial arm joint positions', 'rad', length=7)
+    initial_base: list = param([0.0, 0.0, 0.0], 'initial base pose x, y, yaw', 'm, m, rad',
+                               length=3)
+    gui: bool = param(False, 'open the PyBullet GUI (needs a display)')
+    real_time: bool = param(True, 'pace stepping to the wall clock (node only)')
+    sched_fifo: bool = param(True, 'try SCHED_FIFO real-time priority for the sim process')
+    ee_pose_rate: float = param(100.0, 'ee_pose and odom publish rate', 'Hz', lo=1.0, hi=1000.0)
+    command_timeout: float = param(0.05, 'hold the arm when no valid torque for this long', 's',
+                                   lo=0.001, hi=10.0)
+    hold_damping: float = param(2.0, 'joint damping used while holding', 'N*m*s/rad', lo=0.0)
+    max_push_force: float = param(200.0, 'largest accepted push force', 'N', lo=0.0)
+    max_push_duration: float = param(5.0, 'longest accepted push', 's', lo=0.0)
+    push: PushConfig = section(PushConfig)
+
+
+@dataclass
+class PlannerConfig:
+    """STORM-MPPI planner (eq. 18-27) and the ``hmppi_planner`` node."""
+
+    robot: str = param('fixed', 'robot model', choices=ROBOTS)
+    mode: str = param('hierarchical', 'hierarchical: publish a reference; single_level: publish '
+                      'torques itself (the report STORM baseline)',
+                      choices=('hierarchical', 'single_level'))
+    rate: float = param(10.0, 'planning rate', 'Hz', lo=0.1, hi=1000.0)
+    num_samples: int = param(1000, 'K, rollouts per step', lo=4, hi=100000)
+    horizon: int = param(20, 'H, steps per rollout', lo=2, hi=200)
+    time_grid: str = param('nonuniform', "STORM's grid (dt for base_ratio of H, then up to "
+                           'max_dt) or uniform dt', choices=('nonuniform', 'uniform'))
+    dt: float = param(0.02, 'first (or every) step of the time grid', 's', lo=1e-4, hi=1.0)
+    max_dt: float = param(0.2, 'last step of the non-uniform grid', 's', lo=1e-4, hi=2.0)
+    base_ratio: float = param(0.5, 'fraction of the horizon at dt', lo=0.0, hi=1.0)
+    temperature: float = param(0.05, 'beta (= lambda of eq. 18), softmax temperature', lo=1e-9)
+    discount: float = param(0.98, 'gamma of eq. 19/27', lo=0.0, hi=1.0)
+    step_size_mean: float = param(0.9, 'alpha_mu of eq. 25', lo=0.0, hi=1.0)
+    step_size_cov: float = param(0.3, 'alpha_sigma of eq. 26', lo=0.0, hi=1.0)
+    update_cov: bool = param(False, 'blend the covariance (eq. 26); STORM keeps it fixed')
+    noise_std: list = param([0.6] * 7, 'initial std of the acceleration noise', 'rad/s^2',
+                            lo=0.0, length=7)
+    min_std: float = param(0.05, 'floor of the adapted std', 'rad/s^2', lo=0.0)
+    num_knots: int = param(5, 'spline knots per sampled sequence', lo=2, hi=50)
+    num_zero_samples: int = param(10, 'zero-acceleration (coast) sequences always evaluated',
+                                  lo=0, hi=1000)
+    max_acceleration: float = param(5.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
+    base_noise_std: list = param([0.3, 0.3, 0.5], 'std of base velocity noise vx, vy, w',
+                                 'm/s, m/s, rad/s', lo=0.0, length=3)
+    base_max_velocity: list = param([0.5, 0.5, 1.57], 'base limits vx, vy, w',
+                                    'm/s, m/s, rad/s', lo=0.0, length=3)
+    arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
+                            'm', length=3)
+    goal_position: list = param([0.5, 0.2, 0.4], 'default goal position (world)', 'm', length=3)
+    goal_orientation: list = param([1.0, 0.0, 0.0, 0.0], 'default goal quaternion x y z w',
+                                   length=4)
+    goal_tolerance: float = param(0.01, 'position error counted as reached', 'm', lo=0.0)
+    goal_orientation_tolerance: float = param(0.1, 'orientation error counted as reached',
+                                              'rad', lo=0.0)
+    costs: list = param(['pose', 'equilibrium', 'base_goal', 'joint_limits', 'stop', 'velocity',
+                         'coordination'], 'cost terms to build, in order')
+    pose: PoseCostConfig = section(PoseCostConfig)
+    equilibrium: EquilibriumCostConfig = section(EquilibriumCostConfig)
+    base_goal: BaseGoalCostConfig = section(BaseGoalCostConfig)
+    joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
+    stop: StopCostConfig = section(StopCostConfig)
+    velocity: VelocityCostConfig = section(VelocityCostConfig)
+    coordination: CoordinationConfig = section(CoordinationConfig)
+    kp: list = param([100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0],
+                     'single_level: PD stiffness of eq. 1', 'N*m/rad', lo=0.0, length=7)
+    kd: list = param([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0], 'single_level: PD damping of eq. 1',
+                     'N*m*s/rad', lo=0.0, length=7)
+    device: str = param('cpu', 'torch device', choices=DEVICES)
+    dtype: str = param('float32', 'torch dtype', choices=DTYPES)
+    seed: int = param(0, 'random seed', lo=0)
+    torch_threads: int = param(1, 'torch intra-op threads', lo=1, hi=64)
+
+
+@dataclass
+class ControllerConfig:
+    """Energy-MPPI controller (eq. 28-31) and the ``hmppi_controller`` node."""
+
+    robot: str = param('fixed', 'robot model', choices=ROBOTS)
+    rate: float = param(200.0, 'control rate', 'Hz', lo=1.0, hi=2000.0)
+    num_samples: int = param(500, 'K, rollouts per step', lo=4, hi=100000)
+    horizon: int = param(2, 'H, steps per rollout', lo=1, hi=50)
+    dt: float = param(0.02, 'rollout step', 's', lo=1e-4, hi=1.0)
+    temperature: float = param(0.1, 'lambda, softmax temperature', lo=1e-9)
+    noise_std: list = param([4.0] * 7, 'std of the acceleration noise', 'rad/s^2', lo=0.0,
+                            length=7)
+    step_size_mean: float = param(0.8, 'alpha_mu, blend of the new mean', lo=0.0, hi=1.0)
+    max_acceleration: float = param(10.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
+    base_noise_std: list = param([0.2, 0.2, 0.3], 'std of base velocity noise vx, vy, w',
+                                 'm/s, m/s, rad/s', lo=0.0, length=3)
+    base_max_velocity: list = param([0.5, 0.5, 1.57], 'base limits vx, vy, w',
+                                    'm/s, m/s, rad/s', lo=0.0, length=3)
+    arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
+                            'm', length=3)
+    costs: list = param(['energy', 'joint_limits', 'velocity', 'task_pose'],
+                        'cost terms to build, in order')
+    energy: EnergyCostConfig = section(EnergyCostConfig)
+    joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
+    velocity: VelocityCostConfig = section(VelocityCostConfig)
+    task_pose: TaskPoseCostConfig = section(TaskPoseCostConfig)
+    kp: list = param([100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0],
+                     'nominal PD stiffness of eq. 1 (scaled down for stability at rate)',
+                     'N*m/rad', lo=0.0, length=7)
+    kd: list = param([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0],
+                     'nominal PD damping of eq. 1 (scaled down for stability at rate)',
+                     'N*m*s/rad', lo=0.0, length=7)
+    gain_margin: float = param(0.3, 'largest Kd*dt/M_ii allowed at the command period',
+                               lo=0.01, hi=1.0)
+    reference_timeout: float = param(0.5, 'hold when the reference is older than this', 's',
+                                     lo=0.01, hi=60.0)
+    state_timeout: float = param(0.05, 'stop commanding when joint_states is older than this',
+                                 's', lo=0.001, hi=10.0)
+    device: str = param('cpu', 'torch device', choices=DEVICES)
+    dtype: str = param('float32', 'torch dtype', choices=DTYPES)
+    seed: int = param(0, 'random seed', lo=0)
+    torch_threads: int = param(1, 'torch intra-op threads', lo=1, hi=64)
+
+
+NODE_CONFIGS = {
+    'hmppi_sim': SimConfig,
+    'hmppi_planner': PlannerConfig,
+    'hmppi_controller': ControllerConfig,
+}
+
+
+# --------------------------------------------------------------------------------------------
+# Generic machinery: flatten, describe, validate.
+
+@dataclass
+class ParamSpec:
+    """One flattened (dotted) parameter of a config dataclass."""
+
+    name: str
+    kind: type
+    default: typing.Any
+    description: str
+    unit: str
+    lo: typing.Any
+    hi: typing.Any
+    choices: typing.Any
+    length: typing.Any
+
+    def describe(self):
+        """Return the description with unit and range, as shown to ROS users."""
+        text = self.description
+        extra = []
+        if self.unit:
+            extra.append(f'unit: {self.unit}')
+        if self.lo is not None or self.hi is not None:
+            extra.append(f'range: [{self.lo}, {self.hi}]')
+        if self.choices:
+            extra.append('one of: ' + ', '.join(map(str, self.choices)))
+        return text + (' (' + '; '.join(extra) + ')' if extra else '')
+
+
+def param_specs(cls, prefix=''):
+    """List the flattened parameters of a config dataclass.
+
+    :param cls: a config dataclass type
+    :param prefix: dotted prefix for nested sections
+    :returns: list of :class:`ParamSpec`
+    """
+    specs = []
+    hints = typing.get_type_hints(cls)
+    for f in fields(cls):
+        name = prefix + f.name
+        kind = hints[f.name]
+        if f.metadata.get('section'):
+            specs.extend(param_specs(kind, name + '.'))
+            continue
+        default = f.default if f.default is not MISSING else f.default_factory()
+        m = f.metadata
+        specs.append(ParamSpec(name, kind, default, m.get('description', ''), m.get('unit', ''),
+                               m.get('lo'), m.get('hi'), m.get('choices'), m.get('length')))
+    return specs
+
+
+def flatten(d, prefix=''):
+    """Flatten nested dicts into dotted keys (the ROS parameter naming).
+
+    :param d: nested dict
+    :param prefix: dotted prefix
+    """
+    out = {}
+    for k, v in d.items():
+        key = prefix + str(k)
+        if isinstance(v, dict):
+            out.update(flatten(v, key + '.'))
+        else:
+            out[key] = v
+    return out
+
+
+def check_value(spec, value, source='<params>'):
+    """Validate and normalise one value against its spec; raise :class:`ConfigError` if bad.
+
+    :param spec: the :class:`ParamSpec`
+    :param value: the candidate value
+    :param source: file or origin named in the error message
+    :returns: the normalised value (ints become floats for float fields, tuples become lists)
+    """
+    def fail(why):
+        raise ConfigError(f'{source}: parameter "{spec.name}": {why} (got {value!r})')
+
+    def number(v, integer):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            fail('expected an integer' if integer else 'expected a number')
+        if integer and not isinstance(v, int):
+            fail('expected an integer')
+        if not math.isfinite(v):
+            fail('must be finite')
+        if spec.lo is not None and v < spec.lo:
+            fail(f'must be >= {spec.lo}')
+        if spec.hi is not None and v > spec.hi:
+            fail(f'must be <= {spec.hi}')
+        return int(v) if integer else float(v)
+
+    kind = spec.kind
+    if kind is bool:
+        if not isinstance(value, bool):
+            fail('expected true or false')
+        return value
+    if kind is int:
+        return number(value, True)
+    if kind is float:
+        return number(value, False)
+    if kind is str:
+        if not isinstance(value, str):
+            fail('expected a string')
+        if spec.choices and value not in spec.choices:
+            fail('must be one of ' + ', '.join(spec.choices))
+        return value
+    if kind is list:
+        if not isinstance(value, (list, tuple)):
+            fail('expected a list')
+        value = list(value)
+        if spec.length is not None and len(value) != spec.length:
+            fail(f'expected {spec.length} values')
+        if spec.default and isinstance(spec.default[0], str):
+            if not all(isinstance(v, str) for v in value):
+                fail('expected a list of strings')
+            return value
+        return [number(v, False) for v in value]
+    fail(f'unsupported type {kind}')  # pragma: no cover
+
+
+def from_params(cls, params, source='<params>'):
+    """Build a config dataclass from a (nested or dotted) parameter dict, validating every key.
+
+    :param cls: the config dataclass type
+    :param params: dict of parameter values; missing keys keep their defaults
+    :param source: file name used in error messages
+    :returns: an instance of ``cls``
+    :raises ConfigError: unknown key, wrong type or out-of-range value
+    """
+    flat = flatten(params or {})
+    specs = {s.name: s for s in param_specs(cls)}
+    for key in flat:
+        if key not in specs:
+            raise ConfigError(f'{source}: unknown parameter "{key}" for {cls.__name__}')
+    obj = cls()
+    for key, value in flat.items():
+        set_param(obj, key, check_value(specs[key], value, source))
+    validate(obj, source)
+    return obj
+
+
+def set_param(obj, dotted, value):
+    """Set a dotted field on a config object (no validation).
+
+    :param obj: config dataclass instance
+    :param dotted: dotted name such as ``pose.weight``
+    :param value: new value
+    """
+    *path, last = dotted.split('.')
+    for p in path:
+        obj = getattr(obj, p)
+    setattr(obj, last, value)
+
+
+def get_param(obj, dotted):
+    """Read a dotted field of a config object.
+
+    :param obj: config dataclass instance
+    :param dotted: dotted name such as ``pose.weight``
+    """
+    for p in dotted.split('.'):
+        obj = getattr(obj, p)
+    return obj
+
+
+def to_params(obj):
+    """Flatten a config object into ``{dotted name: value}``.
+
+    :param obj: config dataclass instance
+    """
+    return {s.name: get_param(obj, s.name) for s in param_specs(type(obj))}
+
+
+def validate(obj, source='<params>'):
+    """Cross-field checks that single-field ranges cannot express.
+
+    :param obj: config dataclass instance
+    :param source: origin named in error messages
+    :raises ConfigError: on an inconsistent combination
+    """
+    costs = getattr(obj, 'costs', None)
+    if costs is not None:
+        for name in costs:
+            section_obj = getattr(obj, name, None)
+            if not is_dataclass(section_obj) or not hasattr(section_obj, 'weight'):
+                raise ConfigError(f'{source}: parameter "costs": unknown cost term "{name}" for '
+                                  f'{type(obj).__name__}')
+    if isinstance(obj, PlannerConfig):
+        q = obj.goal_orientation
+        if math.sqrt(sum(x * x for x in q)) < 1e-6:
+            raise ConfigError(f'{source}: parameter "goal_orientation": zero quaternion')
+        if obj.time_grid == 'nonuniform' and obj.max_dt < obj.dt:
+            raise ConfigError(f'{source}: parameter "max_dt": must be >= dt for a non-uniform '
+                              'grid')
+
+
+def read_yaml(path):
+    """Read a ROS parameter YAML file into ``{node_name: params}``.
+
+    :param path: file path
+    :raises ConfigError: if the file is not in the ``node: ros__parameters:`` form
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: invalid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f'{path}: expected a mapping of node names')
+    out = {}
+    for node, body in data.items():
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'}:
+            raise ConfigError(f'{path}: node "{node}" must hold exactly "ros__parameters:"')
+        out[node.lstrip('/')] = body['ros__parameters'] or {}
+    return out
+
+
+def load_config(path, node_name):
+    """Load and validate one node's section of a ROS parameter file.
+
+    :param path: YAML file in the ``node_name: ros__parameters:`` form
+    :param node_name: ``hmppi_sim``, ``hmppi_planner`` or ``hmppi_controller``
+    :returns: the node's config dataclass instance
+    """
+    if node_name not in NODE_CONFIGS:
+        raise ConfigError(f'{path}: unknown node "{node_name}"')
+    sections = read_yaml(path)
+    unknown = set(sections) - set(NODE_CONFIGS) - {'use_sim_time'}
+    if unknown:
+        raise ConfigError(f'{path}: unknown node section(s): {", ".join(sorted(unknown))}')
+    params = dict(sections.get(node_name, {}))
+    params.pop('use_sim_time', None)
+    return from_params(NODE_CONFIGS[node_name], params, str(path))
+
+
+def load_all(path):
+    """Load the sim, planner and controller configs from one file.
+
+    :param path: YAML file
+    :returns: ``(SimConfig, PlannerConfig, ControllerConfig)``
+    """
+    return tuple(load_config(path, n) for n in ('hmppi_sim', 'hmppi_planner', 'hmppi_controller'))
+
+
+def config_dir():
+    """Return the directory holding the shipped ``config/*.yaml`` files."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory('hmppi_ros')) / 'config'
+        if share.is_dir():
+            return share
+    except Exception:  # noqa: BLE001 - no ament index (plain checkout): use the source tree
+        pass
+    return Path(__file__).resolve().parents[2] / 'config'
+
+
+def config_path(name):
+    """Resolve ``fixed``/``mobile`` or a file path to a config file path.
+
+    :param name: ``fixed``, ``mobile`` or a path to a YAML file
+    """
+    if name in ROBOTS:
+        return config_dir() / f'{name}_base.yaml'
+    return Path(name)
