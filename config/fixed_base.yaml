@@ -32,9 +32,14 @@ hmppi_planner:
     goal_position: [0.5, 0.2, 0.4]            # m, world
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, joint_limits, stop, velocity]
+    noise_scales: [1.0, 0.3, 0.1]   # std groups of the Halton-knot library: explore + refine
     pose:
       position_weight: 100.0  # 1/m
       orientation_weight: 15.0
+    equilibrium:
+      weight: 0.3             # eta, 1/rad
+    velocity:
+      weight: 0.3             # damps null-space drift of the near-greedy update
 
 hmppi_controller:
   ros__parameters:

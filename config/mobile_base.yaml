@@ -26,6 +26,16 @@ hmppi_planner:
     goal_position: [2.0, 0.5, 0.6]            # m, world: outside the arm's reach at start
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination]
+    noise_scales: [1.0, 0.3, 0.1]
+    velocity:
+      weight: 0.3             # damps null-space drift of the near-greedy update
+    base_goal:
+      weight: 30.0            # phi, 1/m
+      standoff: 0.55          # m, panda_link0 to goal, horizontal
+    coordination:
+      reach: 0.75             # m
+      base_effort_weight: 10.0
+      arm_effort_weight: 0.5
 
 hmppi_controller:
   ros__parameters:

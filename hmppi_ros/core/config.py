@@ -74,7 +74,7 @@ class EquilibriumCostConfig:
     """Joint equilibrium cost, eq. 22: eta*||theta - theta_d||."""
 
     enabled: bool = param(True, 'use this cost term')
-    weight: float = param(1.0, 'eta', '1/rad', lo=0.0)
+    weight: float = param(0.3, 'eta', '1/rad', lo=0.0)
     posture: list = param(READY_Q, 'theta_d, the equilibrium posture', 'rad', length=7)
     joint_weights: list = param([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.5], 'per-joint weights',
                                 lo=0.0, length=7)
@@ -124,7 +124,7 @@ class CoordinationConfig:
     weight: float = param(1.0, 'weight of the base/arm effort split', lo=0.0)
     reach: float = param(0.75, 'comfortable arm reach from the shoulder', 'm', lo=0.1, hi=2.0)
     sharpness: float = param(10.0, 'slope k of the logistic s = sigma(k (d/reach - 1))', lo=0.1)
-    base_effort_weight: float = param(1.0, 'base velocity penalty when the goal is near',
+    base_effort_weight: float = param(10.0, 'base velocity penalty when the goal is near',
                                       's^2/m^2', lo=0.0)
     arm_effort_weight: float = param(0.5, 'arm velocity penalty when the goal is far',
                                      's^2/rad^2', lo=0.0)
@@ -217,6 +217,13 @@ class PlannerConfig:
     num_knots: int = param(5, 'spline knots per sampled sequence', lo=2, hi=50)
     num_zero_samples: int = param(10, 'zero-acceleration (coast) sequences always evaluated',
                                   lo=0, hi=1000)
+    noise_scales: list = param([1.0, 0.3, 0.1], 'std multipliers of equal groups of the noise '
+                               'library (ours: coarse search and fine refinement at once)',
+                               lo=0.0)
+    noise_banks: int = param(1, 'noise libraries drawn at start and cycled per call (1: '
+                             "STORM's fixed library)", lo=1, hi=64)
+    compile: bool = param(False, 'torch.compile the batched forward kinematics (first call '
+                          'takes seconds)')
     max_acceleration: float = param(5.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
     base_noise_std: list = param([0.3, 0.3, 0.5], 'std of base velocity noise vx, vy, w',
                                  'm/s, m/s, rad/s', lo=0.0, length=3)

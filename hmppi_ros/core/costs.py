@@ -51,12 +51,14 @@ class CostContext:
     :param dtype: torch dtype
     :param device: torch device
     :param dt: ``(H,)`` time grid, s
+    :param arm_mount: ``(3,)`` position of ``panda_link0`` in ``base_link`` (mobile terms), m
     """
 
     mobile: bool
     dtype: torch.dtype
     device: torch.device
     dt: torch.Tensor
+    arm_mount: tuple = (0.0, 0.0, 0.34)
 
 
 COST_TERMS = {}
@@ -191,3 +193,232 @@ class VelocityCost(CostTerm):
         """
         qd = rollout.qd
         return self.weight * (qd * qd).sum(-1)
+
+
+# Height of the shoulder (the joint 2 axis, panda_link2's origin) above panda_link0, m.
+SHOULDER_HEIGHT = 0.333
+
+
+def _frames_rows(ee):
+    """Stack the rotation columns of batched frames into ``(3 column j, 3 row i, N)``."""
+    return torch.stack([ee.x, ee.y, ee.z])
+
+
+def _mount_xy(mount):
+    """Return the horizontal arm mount offset, or None when it is zero."""
+    return None if float(mount[:2].abs().max()) == 0.0 else mount[:2]
+
+
+def _arm_base_xy(base, mount_xy):
+    """World ``x, y`` of ``panda_link0`` for batched base poses.
+
+    :param base: ``(..., 3)`` base poses ``x, y, yaw``
+    :param mount_xy: ``(2,)`` tensor, ``panda_link0`` in ``base_link``, or None when it sits
+        on the base's vertical axis (decided once, at construction)
+    :returns: ``(x, y)``, each ``(...)``
+    """
+    x, y, yaw = base[..., 0], base[..., 1], base[..., 2]
+    if mount_xy is None:
+        return x, y
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    return x + c * mount_xy[0] - s * mount_xy[1], y + s * mount_xy[0] + c * mount_xy[1]
+
+
+@register_cost('pose')
+class PoseCost(CostTerm):
+    """End-effector pose cost, eq. 20/21 in STORM's form (``PoseCost``).
+
+    ``c = weight * (zeta * sum_i ||(I - R_g^T R_c)_i|| + xi * ||R_g^T (p_c - p_g)||)``: the
+    rotation part is the sum of the three row norms of ``I - R_g^T R_c`` (eq. 20's ``R_a`` is
+    ``R_g``), the position part an unsquared Euclidean norm, so the cost is a cone with a sharp
+    minimum that near-greedy sampling can settle into. ``R_g`` is orthogonal, so the position
+    norm equals ``||p_c - p_g||`` and is computed that way.
+    """
+
+    needs_ee = True
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        self.w_pos = self.weight * float(cfg.position_weight)
+        self.w_rot = self.weight * float(cfg.orientation_weight)
+        self.eye = torch.eye(3, dtype=ctx.dtype, device=ctx.device)[:, :, None]
+        self.set_goal(self.tensor([0.0, 0.0, 0.0]), self.tensor(torch.eye(3)))
+
+    def set_goal(self, position, rotation):
+        """Store the goal pose.
+
+        :param position: ``(3,)`` tensor, m, world
+        :param rotation: ``(3, 3)`` tensor, world
+        """
+        self.p_g = self.tensor(position).reshape(3, 1)
+        self.r_g_t = self.tensor(rotation).T.contiguous()
+
+    def errors(self, ee):
+        """Unweighted rotation and position errors of every frame.
+
+        :param ee: :class:`~hmppi_ros.core.robot.Frames` with ``(3, N)`` columns
+        :returns: ``(rotation (N,), position (N,))``
+        """
+        # m[j, i] = (R_g^T R_c)[i, j] = g_i . c_j; e = I - R_g^T R_c, indexed [column, row].
+        e = self.eye - torch.matmul(self.r_g_t, _frames_rows(ee))
+        rot = (e * e).sum(0).sqrt().sum(0)
+        d = ee.p - self.p_g
+        pos = (d * d).sum(0).sqrt()
+        return rot, pos
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``.
+
+        :param rollout: :class:`Rollout` with ``ee`` frames (``(3, K*H)``, sample-major)
+        """
+        rot, pos = self.errors(rollout.ee)
+        return (self.w_rot * rot + self.w_pos * pos).view(rollout.shape)
+
+
+@register_cost('equilibrium')
+class EquilibriumCost(CostTerm):
+    """Joint equilibrium cost, eq. 22: ``eta * ||W (theta - theta_d)||`` (unsquared, as eq. 22).
+
+    ``W`` holds the per-joint weights (STORM's null-space term weighs the wrist half). On a
+    fixed base this resolves the arm's one-dimensional redundancy; on the mobile base it keeps
+    the arm near ``theta_d`` while the base moves.
+    """
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        self.posture = self.tensor(cfg.posture)
+        self.joint_weights = self.tensor(cfg.joint_weights)
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``.
+
+        :param rollout: :class:`Rollout`
+        """
+        d = (rollout.q - self.posture) * self.joint_weights
+        return self.weight * (d * d).sum(-1).sqrt()
+
+
+@register_cost('base_goal')
+class BaseGoalCost(CostTerm):
+    """Base-to-goal heuristic, eq. 23, with a stand-off (mobile only).
+
+    ``c = phi * relu(||xy_arm - xy_goal|| - standoff)`` where ``xy_arm`` is the horizontal
+    position of ``panda_link0`` (eq. 7's mount composed with the base pose). Eq. 23 pulls the
+    base onto the goal itself, which puts the goal straight above the arm; the stand-off stops
+    the pull where the goal is a comfortable reach away and leaves the rest to the pose cost.
+    """
+
+    mobile_only = True
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        self.standoff = float(cfg.standoff)
+        self.mount_xy = _mount_xy(self.tensor(ctx.arm_mount))
+        self.goal_xy = self.tensor([0.0, 0.0])
+
+    def set_goal(self, position, rotation):
+        """Store the goal position.
+
+        :param position: ``(3,)`` tensor, m, world
+        :param rotation: ``(3, 3)`` tensor (unused)
+        """
+        self.goal_xy = self.tensor(position)[:2].clone()
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``.
+
+        :param rollout: :class:`Rollout` with ``base`` poses
+        """
+        x, y = _arm_base_xy(rollout.base, self.mount_xy)
+        dx = x - self.goal_xy[0]
+        dy = y - self.goal_xy[1]
+        return self.weight * torch.relu((dx * dx + dy * dy).sqrt() - self.standoff)
+
+
+@register_cost('stop')
+class StopCost(CostTerm):
+    """Brakeability (STORM's ``StopCost``): only velocities that can still be stopped count.
+
+    At step ``h`` the allowed speed is ``a_max * sum(dt[h:])``, what a deceleration of
+    ``max_deceleration`` brings to rest in the horizon left; ``c = w * sum_j relu(|qd_j| -
+    v_h)^2``. It keeps the planned trajectory one the tracker can actually stop at the goal.
+    """
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        dt = self.tensor(ctx.dt)
+        remaining = torch.flip(torch.cumsum(torch.flip(dt, [0]), 0), [0])
+        self.max_vel = (float(cfg.max_deceleration) * remaining)[:, None]
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``.
+
+        :param rollout: :class:`Rollout`
+        """
+        v = torch.relu(rollout.qd.abs() - self.max_vel)
+        return self.weight * (v * v).sum(-1)
+
+
+@register_cost('coordination')
+class CoordinationCost(CostTerm):
+    """Whole-body coordination weighting (ours; the report's EHC-MM function is unpublished).
+
+    Let ``d`` be the distance from the shoulder (``panda_link0`` plus 0.333 m up, on the
+    rolled-out base) to the goal and ``s = sigmoid(k (d / reach - 1))``: ``s -> 1`` when the
+    goal is beyond the arm's comfortable reach, ``s -> 0`` when it is within. The term is
+
+    ``c = weight * ((1 - s) * w_base * ||v_base||^2 + s * w_arm * ||qd||^2)``
+
+    so far from the goal arm motion is what costs and the base does the travelling, and near
+    it base motion costs and the arm does the fine work; in between both share smoothly (no
+    mode switch, so samples see a continuous cost). ``s`` is evaluated per step on each
+    rollout's own base pose (DESIGN §5).
+    """
+
+    mobile_only = True
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        self.reach = float(cfg.reach)
+        self.k = float(cfg.sharpness)
+        self.w_base = self.weight * float(cfg.base_effort_weight)
+        self.w_arm = self.weight * float(cfg.arm_effort_weight)
+        mount = self.tensor(ctx.arm_mount)
+        self.mount_xy = _mount_xy(mount)
+        self.shoulder_z = float(mount[2]) + SHOULDER_HEIGHT
+        self.goal = self.tensor([0.0, 0.0, 0.0])
+
+    def set_goal(self, position, rotation):
+        """Store the goal position.
+
+        :param position: ``(3,)`` tensor, m, world
+        :param rotation: ``(3, 3)`` tensor (unused)
+        """
+        self.goal = self.tensor(position).clone()
+
+    def blend(self, base):
+        """Return ``s`` (far-ness of the goal, 0..1) for batched base poses.
+
+        :param base: ``(..., 3)`` base poses
+        """
+        x, y = _arm_base_xy(base, self.mount_xy)
+        dx = x - self.goal[0]
+        dy = y - self.goal[1]
+        dz = self.shoulder_z - float(self.goal[2])
+        d = (dx * dx + dy * dy + dz * dz).sqrt()
+        return torch.sigmoid(self.k * (d / self.reach - 1.0))
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``.
+
+        :param rollout: :class:`Rollout` with ``base`` and ``base_vel``
+        """
+        s = self.blend(rollout.base)
+        v = rollout.base_vel
+        qd = rollout.qd
+        return (1.0 - s) * self.w_base * (v * v).sum(-1) + s * self.w_arm * (qd * qd).sum(-1)
+
+
+@register_cost('task_pose')
+class TaskPoseCost(PoseCost):
+    """The planner's pose term under the controller's ``task_pose`` section (DESIGN §5)."""

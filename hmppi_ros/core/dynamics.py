@@ -1,0 +1,144 @@
+"""Batched kinematic rollouts of the arm (eq. 4-5) and the holonomic base (eq. 6).
+
+The arm is a double integrator in joint space driven by joint accelerations; it is integrated
+with semi-implicit Euler (the velocity first, then the position with the new velocity), exactly
+as STORM's ``tensor_step_acc`` does. Over a whole horizon this is linear in the actions, so a
+rollout of every sample is two small matrix products with constant lower-triangular matrices
+built once from the time grid: no Python loop over samples or over steps.
+
+Index convention: action ``h`` acts over step ``h`` of length ``dt[h]``; the rollout holds the
+states *after* each step, ``x_1 .. x_H``, so ``q[:, h]`` is the position at time
+``sum(dt[:h + 1])`` after the current state ``x_0``.
+"""
+
+import numpy as np
+import torch
+
+from .costs import Rollout
+
+
+def time_grid(cfg):
+    """Step lengths of the planning horizon, as STORM builds them (``dt_traj_params``).
+
+    ``uniform``: ``H`` steps of ``dt``. ``nonuniform``: the first ``round(base_ratio * H)``
+    steps are ``dt``, the rest rise linearly from ``dt`` to ``max_dt``; for ``H = 20``,
+    ``dt = 0.02``, ``max_dt = 0.2``, ``base_ratio = 0.5`` that is ten steps of 0.02 s, then
+    0.02, 0.04, ..., 0.2 s: 1.3 s of look-ahead with 20 knots.
+
+    :param cfg: object with ``horizon``, ``time_grid``, ``dt``, ``max_dt``, ``base_ratio``
+        (a :class:`~hmppi_ros.core.config.PlannerConfig`)
+    :returns: ``(H,)`` numpy float64 array of step lengths, s
+    """
+    h = int(cfg.horizon)
+    if cfg.time_grid == 'uniform':
+        return np.full(h, float(cfg.dt))
+    if cfg.time_grid != 'nonuniform':
+        raise ValueError(f'unknown time grid "{cfg.time_grid}"')
+    n_base = min(h, int(round(cfg.base_ratio * h)))
+    rest = np.linspace(cfg.dt, cfg.max_dt, h - n_base) if h > n_base else np.zeros(0)
+    return np.concatenate([np.full(n_base, float(cfg.dt)), rest])
+
+
+def integration_matrices(dt):
+    """Matrices that map an action sequence to velocities and positions (eq. 4-5 unrolled).
+
+    With ``L`` the lower-triangular ones matrix (diagonal included) and ``D = diag(dt)``:
+    ``qd_h = qd_0 + (L D qdd)_h`` and ``q_h = q_0 + t_h qd_0 + (L D L D qdd)_h``, where
+    ``t_h = sum(dt[:h + 1])``.
+
+    :param dt: ``(H,)`` tensor of step lengths, s
+    :returns: ``(vel (H, H), pos (H, H), t (H,))`` tensors, same dtype/device as ``dt``
+    """
+    lower = torch.tril(torch.ones(len(dt), len(dt), dtype=dt.dtype, device=dt.device))
+    vel = lower * dt[None, :]
+    pos = vel @ vel
+    return vel, pos, vel.sum(1)
+
+
+class Integrator:
+    """Batched semi-implicit Euler rollouts on a fixed time grid (eq. 4-6).
+
+    Built once per planner; :meth:`rollout` is the hot path. Tensors are fastest in the
+    *joint-major* memory layout ``(A, K, H)`` (each joint's samples and steps contiguous):
+    the integration is then one GEMM per quantity, the FK reads contiguous joint rows and the
+    per-step reductions over joints sum whole planes (measured 3-7x faster than ``(K, H, A)``
+    contiguous on this CPU). :meth:`rollout` takes ``(K, H, A)`` tensors of any strides and
+    returns ``(K, H, .)`` views of joint-major buffers, so callers keep the ``(K, H, .)``
+    indexing of :class:`~hmppi_ros.core.costs.Rollout`.
+
+    :param dt: ``(H,)`` step lengths (array-like), s
+    :param mobile: also integrate the base (eq. 6) from base-velocity actions
+    :param dtype: torch dtype
+    :param device: torch device
+    """
+
+    def __init__(self, dt, mobile=False, dtype=torch.float32, device='cpu'):
+        self.dtype = dtype
+        self.device = torch.device(device)
+        # Build in float64 so the products are exact to the working dtype.
+        dt64 = torch.as_tensor(np.asarray(dt, dtype=float), dtype=torch.float64)
+        vel, pos, t = integration_matrices(dt64)
+        opts = {'dtype': dtype, 'device': self.device}
+        self.dt = dt64.to(**opts)
+        # Transposed and contiguous: the rollout right-multiplies (A*K, H) action rows.
+        self.vel_t = vel.T.contiguous().to(**opts)
+        self.pos_t = pos.T.contiguous().to(**opts)
+        self.t = t.to(**opts)
+        self.mobile = bool(mobile)
+        self.horizon = len(dt64)
+
+    def arm(self, q0, qd0, qdd):
+        """Roll out the arm from one state under ``K`` acceleration sequences (eq. 4-5).
+
+        :param q0: ``(7,)`` joint positions, rad
+        :param qd0: ``(7,)`` joint velocities, rad/s
+        :param qdd: ``(7, K, H)`` joint accelerations, rad/s^2, joint-major
+        :returns: ``(q, qd)``, each ``(7, K, H)`` contiguous
+        """
+        qd = torch.matmul(qdd, self.vel_t).add_(qd0[:, None, None])
+        q = torch.matmul(qdd, self.pos_t).add_((q0[:, None] + qd0[:, None] * self.t)[:, None])
+        return q, qd
+
+    def base(self, base0, twist):
+        """Roll out the holonomic base pose under base-frame twists (eq. 6).
+
+        Eq. 6 rotates the twist by the yaw at the start of each step (explicit in the yaw);
+        the yaw itself is a plain sum of ``w dt``.
+
+        :param base0: ``(3,)`` base pose ``x, y, yaw`` in the world, m, m, rad
+        :param twist: ``(3, K, H)`` base twists ``vx, vy, w`` in the base frame, joint-major
+        :returns: ``(3, K, H)`` base poses after each step
+        """
+        w_dt = twist[2] * self.dt
+        yaw_end = torch.cumsum(w_dt, dim=-1).add_(base0[2])
+        yaw_start = yaw_end - w_dt
+        c = torch.cos(yaw_start)
+        s = torch.sin(yaw_start)
+        vx = twist[0] * self.dt
+        vy = twist[1] * self.dt
+        x = torch.cumsum(c * vx - s * vy, dim=-1).add_(base0[0])
+        y = torch.cumsum(s * vx + c * vy, dim=-1).add_(base0[1])
+        return torch.stack([x, y, yaw_end])
+
+    def rollout(self, q0, qd0, actions, base0=None):
+        """Roll out ``K`` action sequences from one state.
+
+        :param q0: ``(7,)`` joint positions, rad
+        :param qd0: ``(7,)`` joint velocities, rad/s
+        :param actions: ``(K, H, 7)`` accelerations, or ``(K, H, 10)`` accelerations then base
+            twists ``vx, vy, w`` (base frame) when mobile; a ``(K, H, A)`` view of a
+            joint-major ``(A, K, H)`` buffer avoids a copy
+        :param base0: ``(3,)`` base pose (mobile only)
+        :returns: :class:`~hmppi_ros.core.costs.Rollout` (``(K, H, .)`` views of joint-major
+            buffers) without end-effector frames
+        """
+        a = actions.permute(2, 0, 1)
+        if not a.is_contiguous():
+            a = a.contiguous()
+        q, qd = self.arm(q0, qd0, a[:7])
+        out = Rollout(q=q.permute(1, 2, 0), qd=qd.permute(1, 2, 0),
+                      qdd=a[:7].permute(1, 2, 0), dt=self.dt)
+        if self.mobile:
+            out.base = self.base(base0, a[7:10]).permute(1, 2, 0)
+            out.base_vel = a[7:10].permute(1, 2, 0)
+        return out

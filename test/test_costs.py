@@ -1,0 +1,149 @@
+"""Cost terms against hand computations."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from hmppi_ros.core.config import (BaseGoalCostConfig, CoordinationConfig,
+                                   EquilibriumCostConfig, PlannerConfig, PoseCostConfig,
+                                   StopCostConfig)
+from hmppi_ros.core.costs import (BaseGoalCost, build_costs, CoordinationCost, CostContext,
+                                  EquilibriumCost, PoseCost, Rollout, StopCost, total_cost)
+from hmppi_ros.core.robot import Frames
+
+F64 = torch.float64
+
+
+def ctx(mobile=False, dt=(0.1, 0.1, 0.1, 0.1), arm_mount=(0.0, 0.0, 0.34)):
+    return CostContext(mobile=mobile, dtype=F64, device=torch.device('cpu'),
+                       dt=torch.tensor(dt, dtype=F64), arm_mount=arm_mount)
+
+
+def rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def frames(positions, rotations):
+    p = torch.tensor(np.asarray(positions), dtype=F64).T
+    r = torch.tensor(np.asarray(rotations), dtype=F64)
+    return Frames(p.contiguous(), r[:, :, 0].T.contiguous(), r[:, :, 1].T.contiguous(),
+                  r[:, :, 2].T.contiguous())
+
+
+def rollout(k=1, h=1, q=None, qd=None, base=None, base_vel=None, ee=None):
+    z = torch.zeros(k, h, 7, dtype=F64)
+    return Rollout(q=z if q is None else q, qd=z if qd is None else qd, qdd=z,
+                   dt=torch.full((h,), 0.1, dtype=F64), base=base, base_vel=base_vel, ee=ee)
+
+
+def test_pose_cost_by_hand_identity_goal():
+    term = PoseCost(PoseCostConfig(weight=2.0, position_weight=100.0, orientation_weight=15.0),
+                    ctx())
+    term.set_goal(torch.tensor([0.5, 0.0, 0.5], dtype=F64), torch.eye(3, dtype=F64))
+    theta = 0.3
+    ee = frames([[0.53, 0.04, 0.5], [0.5, 0.0, 0.5]], [rot_z(theta), np.eye(3)])
+    c = term(rollout(k=1, h=2, ee=ee))
+    # I - Rz: rows [1-c, s, 0], [-s, 1-c, 0], [0, 0, 0]; each non-zero row has norm
+    # sqrt(2 - 2 cos) = 2 sin(theta/2). Position error 5 cm, not squared.
+    expected = 2.0 * (15.0 * 4 * math.sin(theta / 2) + 100.0 * 0.05)
+    assert c.shape == (1, 2)
+    assert float(c[0, 0]) == pytest.approx(expected, rel=1e-12)
+    assert float(c[0, 1]) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_pose_cost_rotated_goal_matches_matrix_formula():
+    rg = rot_x(math.pi) @ rot_z(0.4)
+    rc = rot_x(math.pi - 0.2) @ rot_z(0.1)
+    pg = np.array([0.4, -0.1, 0.3])
+    pc = np.array([0.45, -0.05, 0.32])
+    term = PoseCost(PoseCostConfig(), ctx())
+    term.set_goal(torch.tensor(pg, dtype=F64), torch.tensor(rg, dtype=F64))
+    c = float(term(rollout(ee=frames([pc], [rc])))[0, 0])
+    e = np.eye(3) - rg.T @ rc
+    expected = 15.0 * np.linalg.norm(e, axis=1).sum() + 100.0 * np.linalg.norm(rg.T @ (pc - pg))
+    assert c == pytest.approx(expected, rel=1e-12)
+
+
+def test_equilibrium_cost_by_hand():
+    cfg = EquilibriumCostConfig(weight=2.0, posture=[0.0] * 7,
+                                joint_weights=[1, 1, 1, 1, 1, 0.5, 0.5])
+    q = torch.zeros(1, 2, 7, dtype=F64)
+    q[0, 0, 0] = 0.3
+    q[0, 0, 6] = 0.8      # weighted by 0.5 -> 0.4
+    c = EquilibriumCost(cfg, ctx())(rollout(h=2, q=q))
+    np.testing.assert_allclose(c.numpy(), [[2.0 * 0.5, 0.0]])
+
+
+def test_base_goal_cost_by_hand_with_standoff_and_mount():
+    term = BaseGoalCost(BaseGoalCostConfig(weight=30.0, standoff=0.55),
+                        ctx(True, arm_mount=(0.1, 0.0, 0.34)))
+    term.set_goal(torch.tensor([1.0, 0.0, 0.5], dtype=F64), torch.eye(3, dtype=F64))
+    base = torch.tensor([[[0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 2], [0.7, 0.0, 0.0]]],
+                        dtype=F64)
+    c = term(rollout(h=3, base=base, base_vel=torch.zeros_like(base)))
+    # Arm base at (0.1, 0), (0, 0.1), (0.8, 0): distances 0.9, sqrt(1.01), 0.2 (< standoff).
+    np.testing.assert_allclose(c.numpy(), [[30 * 0.35, 30 * (math.sqrt(1.01) - 0.55), 0.0]],
+                               rtol=1e-12)
+
+
+def test_stop_cost_by_hand():
+    term = StopCost(StopCostConfig(weight=100.0, max_deceleration=1.5), ctx())
+    qd = torch.zeros(1, 4, 7, dtype=F64)
+    qd[..., 0] = 0.5
+    qd[..., 1] = -0.5
+    c = term(rollout(h=4, qd=qd))
+    # Allowed speed = 1.5 * remaining horizon time: 0.6, 0.45, 0.3, 0.15.
+    excess = np.maximum(0.5 - np.array([0.6, 0.45, 0.3, 0.15]), 0.0)
+    np.testing.assert_allclose(c.numpy(), [100.0 * 2 * excess ** 2], rtol=1e-12)
+
+
+def test_coordination_blend_by_hand():
+    cfg = CoordinationConfig(weight=2.0, reach=0.75, sharpness=10.0, base_effort_weight=1.0,
+                             arm_effort_weight=0.5)
+    term = CoordinationCost(cfg, ctx(True, arm_mount=(0.0, 0.0, 0.34)))
+    # Goal at shoulder height, exactly `reach` ahead of the first base pose, 2*reach of the
+    # second: s = 0.5 and sigmoid(10).
+    shoulder_z = 0.34 + 0.333
+    term.set_goal(torch.tensor([0.75, 0.0, shoulder_z], dtype=F64), torch.eye(3, dtype=F64))
+    base = torch.tensor([[[0.0, 0.0, 0.3], [-0.75, 0.0, 0.0]]], dtype=F64)
+    vel = torch.tensor([[[0.2, 0.0, 0.0], [0.2, 0.0, 0.0]]], dtype=F64)
+    qd = torch.zeros(1, 2, 7, dtype=F64)
+    qd[..., 0] = 1.0
+    c = term(rollout(h=2, qd=qd, base=base, base_vel=vel)).numpy()[0]
+    s_far = 1.0 / (1.0 + math.exp(-10.0))
+    assert c[0] == pytest.approx(2.0 * (0.5 * 1.0 * 0.04 + 0.5 * 0.5 * 1.0), rel=1e-12)
+    assert c[1] == pytest.approx(2.0 * ((1 - s_far) * 0.04 + s_far * 0.5), rel=1e-12)
+    # Far from the goal arm motion is what costs; near it base motion does.
+    near = float(term.blend(torch.tensor([0.5, 0.0, 0.0], dtype=F64)))
+    far = float(term.blend(torch.tensor([-2.0, 0.0, 0.0], dtype=F64)))
+    assert near < 0.05 and far > 0.99
+
+
+def test_build_costs_skips_mobile_only_terms_on_fixed_base():
+    cfg = PlannerConfig()
+    names = [t.name for t in build_costs(cfg.costs, cfg, ctx(False))]
+    assert names == ['pose', 'equilibrium', 'joint_limits', 'stop', 'velocity']
+    names = [t.name for t in build_costs(cfg.costs, cfg, ctx(True))]
+    assert names == cfg.costs
+    with pytest.raises(ValueError):
+        build_costs(['nope'], SimpleNamespace(), ctx())
+
+
+def test_total_cost_sums_terms():
+    cfg = PlannerConfig()
+    terms = build_costs(['equilibrium', 'velocity'], cfg, ctx())
+    q = torch.tensor(cfg.equilibrium.posture, dtype=F64).expand(1, 1, 7).clone()
+    q[0, 0, 0] += 0.1
+    qd = torch.full((1, 1, 7), 0.1, dtype=F64)
+    c = total_cost(terms, rollout(q=q, qd=qd))
+    expected = cfg.equilibrium.weight * 0.1 + cfg.velocity.weight * 7 * 0.01
+    assert float(c) == pytest.approx(expected, rel=1e-12)

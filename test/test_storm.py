@@ -1,0 +1,228 @@
+"""STORM planner: API contract, sampling structure, and closed-loop goal reaching in pure core.
+
+Closed loop: the plant is the planner's own integrator model and the planner runs at its
+configured 10 Hz. Between calls the plant *follows the published reference* (``Reference.sample``
+at the next planner tick, i.e. perfect tracking by the low level), which is how the hierarchy
+uses the plan: what is tested is the quality of the reference the controller receives.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from hmppi_ros.core.config import (config_path, load_config, PlannerConfig, Q_MAX, Q_MIN,
+                                   READY_Q)
+from hmppi_ros.core.robot import matrix_to_quat, PandaKinematics
+from hmppi_ros.core.storm import StormPlanner
+from hmppi_ros.core.types import RobotState
+
+READY = np.array(READY_Q)
+
+
+@pytest.fixture(scope='module')
+def fixed_cfg():
+    return load_config(config_path('fixed'), 'hmppi_planner')
+
+
+@pytest.fixture(scope='module')
+def planner(fixed_cfg):
+    return StormPlanner(fixed_cfg)
+
+
+def ready_state(t=0.0):
+    return RobotState(q=READY.copy(), qd=np.zeros(7), time=t)
+
+
+def seeded_goals(n, seed=0):
+    """Reachable goals 0.3-0.5 m from the ready pose: FK of joint configs near it."""
+    kin = PandaKinematics(dtype=torch.float64)
+    rng = np.random.default_rng(seed)
+    p0 = kin.forward(torch.tensor(READY)[None])[0][0].numpy()
+    lo, hi = np.array(Q_MIN) + 0.2, np.array(Q_MAX) - 0.2
+    goals = []
+    while len(goals) < n:
+        q = np.clip(READY + rng.uniform(-0.6, 0.6, 7), lo, hi)
+        p, r = kin.forward(torch.tensor(q)[None])
+        p, r = p[0].numpy(), r[0].numpy()
+        if 0.3 <= np.linalg.norm(p - p0) <= 0.5 and p[2] > 0.15:
+            goals.append((p, matrix_to_quat(r)))
+    return goals
+
+
+def test_set_goal_validation(planner):
+    with pytest.raises(ValueError):
+        planner.set_goal([0.5, np.nan, 0.4], [1, 0, 0, 0])
+    with pytest.raises(ValueError):
+        planner.set_goal([0.5, 0.0, 0.4], [0, 0, 0, np.inf])
+    with pytest.raises(ValueError):
+        planner.set_goal([0.5, 0.0, 0.4], [0, 0, 0, 0])
+    with pytest.raises(ValueError):
+        planner.set_goal([0.5, 0.0], [0, 0, 0, 1])
+    assert planner.set_goal([0.5, 0.0, 0.4], [1, 0, 0, 0]) is None
+    note = planner.set_goal([0.5, 0.0, 0.4], [2, 0, 0, 0])
+    assert 'normalised' in note
+    np.testing.assert_allclose(planner.goal_quaternion, [1, 0, 0, 0])
+
+
+def test_optimize_needs_state_and_state_is_checked(fixed_cfg):
+    p = StormPlanner(fixed_cfg)
+    with pytest.raises(RuntimeError):
+        p.optimize()
+    with pytest.raises(ValueError):
+        p.set_state(RobotState(q=np.zeros(6), qd=np.zeros(7)))
+    with pytest.raises(ValueError):
+        p.set_state(RobotState(q=np.full(7, np.nan), qd=np.zeros(7)))
+
+
+def test_goal_error_at_ready_pose(planner):
+    kin = PandaKinematics(dtype=torch.float64)
+    p, r = kin.forward(torch.tensor(READY)[None])
+    planner.set_goal(p[0].numpy() + [0.03, 0.0, 0.04], matrix_to_quat(r[0].numpy()))
+    pos, rot = planner.goal_error(ready_state())
+    assert pos == pytest.approx(0.05, abs=1e-5)
+    assert rot == pytest.approx(0.0, abs=2e-3)
+
+
+def test_plan_contract(planner, fixed_cfg):
+    planner.reset()
+    planner.set_goal([0.5, 0.2, 0.4], [1, 0, 0, 0])
+    state = RobotState(q=READY.copy(), qd=np.full(7, 0.1), time=12.5)
+    planner.set_state(state)
+    plan = planner.optimize()
+    ref = plan.reference
+    h = fixed_cfg.horizon
+    assert len(ref) == h + 1 and ref.q.shape == (h + 1, 7) and ref.qdd.shape == (h + 1, 7)
+    assert ref.times[0] == pytest.approx(12.5)
+    np.testing.assert_allclose(np.diff(ref.times), planner.dt, atol=1e-9)
+    np.testing.assert_allclose(ref.q[0], state.q)
+    np.testing.assert_allclose(ref.qd[0], state.qd)
+    assert ref.base is None and ref.base_vel is None
+    # The reference is the integrated mean: semi-implicit Euler between knots.
+    np.testing.assert_allclose(ref.qd[1:], ref.qd[:-1] + planner.dt[:, None] * ref.qdd[:-1],
+                               atol=1e-5)
+    np.testing.assert_allclose(ref.q[1:], ref.q[:-1] + planner.dt[:, None] * ref.qd[1:],
+                               atol=1e-5)
+    assert np.abs(ref.qdd).max() <= fixed_cfg.max_acceleration + 1e-6
+    cmd = plan.command
+    np.testing.assert_allclose(cmd.qdd, ref.qdd[0])
+    np.testing.assert_allclose(cmd.qd_des, state.qd + cmd.qdd * planner.dt[0])
+    np.testing.assert_allclose(cmd.q_des, state.q + cmd.qd_des * planner.dt[0])
+    np.testing.assert_allclose(cmd.base_twist, np.zeros(3))
+    for key in ('cost', 'mean_cost', 'ess', 'compute_ms'):
+        assert np.isfinite(plan.info[key])
+    assert 1.0 <= plan.info['ess'] <= fixed_cfg.num_samples
+    assert plan.info['cost'] <= plan.info['mean_cost'] + 1e-3
+
+
+def test_samples_hold_mean_best_and_zero_sequences(fixed_cfg):
+    p = StormPlanner(fixed_cfg)
+    p.set_state(ready_state())
+    p.optimize()
+    mean, best = p.mean.clone(), p.best.clone()
+    a = p._sample()
+    torch.testing.assert_close(a[:, 0], mean)
+    torch.testing.assert_close(a[:, 1], best)
+    nz = fixed_cfg.num_zero_samples
+    assert float(a[:, 2:2 + nz].abs().max()) == 0.0
+    assert float(a[:, 2 + nz:].std()) > 0.0
+    assert float(a[:7].abs().max()) <= fixed_cfg.max_acceleration + 1e-6
+
+
+def test_shift_follows_elapsed_time_on_nonuniform_grid(fixed_cfg):
+    p = StormPlanner(fixed_cfg)
+    h = fixed_cfg.horizon
+    p.mean = torch.arange(h, dtype=p.dtype).expand(7, h).clone()
+    p._shift(0.1)
+    knots = np.concatenate([[0.0], np.cumsum(p.dt)])
+    expected = []
+    for i in range(h):
+        t = knots[i] + p.dt[i] / 2 + 0.1
+        expected.append(min(int(np.searchsorted(knots[1:], t, side='right')), h - 1))
+    assert expected[:5] == [5, 6, 7, 8, 9]
+    np.testing.assert_allclose(p.mean[0].numpy(), expected)
+    before = p.mean.clone()
+    p._shift(0.0)
+    torch.testing.assert_close(p.mean, before)
+
+
+def test_deterministic_for_a_seed(fixed_cfg):
+    plans = []
+    for _ in range(2):
+        p = StormPlanner(fixed_cfg)
+        p.set_state(ready_state())
+        p.optimize()
+        p.set_state(ready_state(0.1))
+        plans.append(p.optimize().reference.q)
+    np.testing.assert_array_equal(plans[0], plans[1])
+
+
+def test_update_cov_adapts_std(fixed_cfg):
+    cfg = load_config(config_path('fixed'), 'hmppi_planner')
+    cfg.update_cov = True
+    p = StormPlanner(cfg)
+    p.set_state(ready_state())
+    p.optimize()
+    assert p.std.shape == (7, cfg.horizon)
+    assert float(p.std.min()) >= cfg.min_std - 1e-7
+    assert not torch.allclose(p.std, p.init_std)
+
+
+def run_closed_loop(planner, goal, t_end=5.0, period=0.1):
+    """Plan at ``period``; the plant follows each reference until the next plan."""
+    planner.reset()
+    planner.set_goal(*goal)
+    q, qd, t = READY.copy(), np.zeros(7), 0.0
+    hold, reached = None, None
+    q_lo, q_hi = np.array(Q_MIN), np.array(Q_MAX)
+    while t <= t_end + 1e-9:
+        state = RobotState(q=q, qd=qd, time=t)
+        pos, rot = planner.goal_error(state)
+        if pos < 0.01 and rot < 0.1:
+            hold = t if hold is None else hold
+            if reached is None and t - hold >= 0.25 - 1e-9:
+                reached = hold
+        else:
+            hold = None
+        planner.set_state(state)
+        ref = planner.optimize().reference
+        # The reference must be one the tracker can follow from where the robot is.
+        assert np.allclose(ref.q[0], q) and np.allclose(ref.qd[0], qd)
+        assert np.all(ref.q >= q_lo - 0.05) and np.all(ref.q <= q_hi + 0.05)
+        t += period
+        q, qd, _, _ = ref.sample(t)
+    return reached, (pos, rot)
+
+
+def test_closed_loop_reaches_seeded_goals(planner):
+    results = [run_closed_loop(planner, g) for g in seeded_goals(10)]
+    reached = [r for r, _ in results if r is not None]
+    assert len(reached) >= 9, results
+    assert np.median(reached) < 4.0, results
+
+
+def test_mobile_base_approaches_far_goal_by_base_motion():
+    cfg = load_config(config_path('mobile'), 'hmppi_planner')
+    p = StormPlanner(cfg)
+    goal = np.array([1.5, 0.5, 0.6])
+    p.set_goal(goal, [1.0, 0.0, 0.0, 0.0])
+    q, qd, base, t = READY.copy(), np.zeros(7), np.zeros(3), 0.0
+    errors, bases, postures = [], [], []
+    while t < 4.0:
+        state = RobotState(q=q, qd=qd, base=base, base_vel=np.zeros(3), time=t)
+        errors.append(p.goal_error(state)[0])
+        bases.append(base.copy())
+        postures.append(np.linalg.norm(q - READY))
+        p.set_state(state)
+        plan = p.optimize()
+        assert plan.reference.base.shape == (cfg.horizon + 1, 3)
+        assert np.abs(plan.reference.base_vel).max(0).tolist() <= [
+            v + 1e-6 for v in cfg.base_max_velocity]
+        t += 0.1
+        q, qd, _, base = plan.reference.sample(t)
+    bases = np.array(bases)
+    assert errors[0] > 1.3
+    # The base, not the arm, covers the distance: it drives close to its 0.5 m/s limit while
+    # the arm stays near its equilibrium posture.
+    assert np.linalg.norm(bases[20, :2]) > 0.8
+    assert max(postures[:15]) < 0.6
+    assert min(errors) < 0.02
