@@ -1,0 +1,216 @@
+"""Scaffolding shared by the three nodes: QoS profiles, main(), spin loop, rate statistics.
+
+Runtime facts behind these choices are in DESIGN §6: the EventsExecutor costs ~3x less CPU per
+callback than the single-threaded one but busy-loops and ignores SIGINT when spun without a
+timeout, so every spin here passes one; high-rate topics are read best-effort with depth 1 so a
+slow reader always gets the newest sample instead of a queue of stale ones.
+"""
+
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from .core.config import ConfigError
+
+# Readers of 1 kHz/200 Hz streams: newest sample only; also matches reliable writers.
+QOS_SENSOR = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.BEST_EFFORT)
+# Writers of high-rate topics: reliable (so reliable readers such as tools can match), depth 1
+# so a slow reader never makes the writer queue stale samples.
+QOS_STREAM = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.RELIABLE)
+# Low-rate messages where every sample matters (references, goals, diagnostics).
+QOS_RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                          reliability=ReliabilityPolicy.RELIABLE)
+
+SPIN_TIMEOUT_S = 0.1
+
+_stop = threading.Event()
+_sigint_seen = threading.Event()
+
+
+def _on_signal(signum, frame):
+    # rclpy's own handler raises KeyboardInterrupt in whatever Python code runs next; inside an
+    # EventsExecutor callback that aborts the process (pybind11 error_already_set -> terminate)
+    # and leaves shared memory behind. So a signal only asks the spin loop to stop. A second
+    # SIGINT (Ctrl-C twice on a stuck process) interrupts for real; SIGTERM never does, so a
+    # supervisor's SIGTERM after the terminal's Ctrl-C still ends cleanly.
+    if _stop.is_set() and signum == signal.SIGINT and _sigint_seen.is_set():
+        raise KeyboardInterrupt
+    if signum == signal.SIGINT:
+        _sigint_seen.set()
+    _stop.set()
+
+
+def install_signal_handlers():
+    """Make SIGINT and SIGTERM stop the spin loops cleanly (see :func:`_on_signal`)."""
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+
+
+def ok(context=None):
+    """Return True while no stop signal arrived and the context is up.
+
+    :param context: rclpy context (default context if None)
+    """
+    return not _stop.is_set() and rclpy.ok(context=context)
+
+
+def steady_clock():
+    """Return a steady clock for wall-time timers (diagnostics run at 1 Hz of wall time)."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def sim_seconds(node):
+    """Return the node clock's time in float seconds (sim time with ``use_sim_time``).
+
+    :param node: an rclpy node
+    """
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+def set_torch_threads(n=1):
+    """Limit torch to ``n`` intra-op threads (DESIGN §6: 2-thread ops slow 15-20x on 2 cores).
+
+    :param n: thread count
+    """
+    try:
+        import torch
+    except ImportError:  # the sim does not need torch
+        return
+    torch.set_num_threads(int(n))
+
+
+def try_sched_fifo(priority=50):
+    """Try to put the calling thread on SCHED_FIFO.
+
+    :param priority: real-time priority (1-99)
+    :returns: ``(ok, message)``
+    """
+    if not hasattr(os, 'sched_setscheduler'):
+        return False, 'SCHED_FIFO not available on this platform'
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        return False, f'SCHED_FIFO refused ({exc}); running at normal priority'
+    return True, f'running with SCHED_FIFO priority {priority}'
+
+
+class Window:
+    """Counts events and samples values between two diagnostics publications.
+
+    :param capacity: most samples kept per window (older ones are dropped)
+    """
+
+    def __init__(self, capacity=5000):
+        self.capacity = capacity
+        self.samples = []
+        self.count = 0
+        self.t0_wall = time.monotonic()
+        self.t0_sim = None
+
+    def tick(self, value=None):
+        """Count one event, optionally with a sample value.
+
+        :param value: e.g. compute time in ms
+        """
+        self.count += 1
+        if value is not None and len(self.samples) < self.capacity:
+            self.samples.append(value)
+
+    def stats(self, prefix, percentiles=(50, 99)):
+        """Return ``{prefix_pNN: ..., prefix_max: ...}`` of the samples (empty dict if none).
+
+        :param prefix: key prefix
+        :param percentiles: which percentiles
+        """
+        if not self.samples:
+            return {}
+        a = np.asarray(self.samples)
+        out = {f'{prefix}_p{p}': float(np.percentile(a, p)) for p in percentiles}
+        out[f'{prefix}_max'] = float(a.max())
+        return out
+
+    def rate(self, sim_now=None):
+        """Return ``(events per wall s, events per sim s or None)`` since the window start.
+
+        :param sim_now: current sim time, s, to also get the sim-time rate
+        """
+        dt = max(time.monotonic() - self.t0_wall, 1e-9)
+        sim_rate = None
+        if sim_now is not None and self.t0_sim is not None and sim_now > self.t0_sim:
+            sim_rate = self.count / (sim_now - self.t0_sim)
+        return self.count / dt, sim_rate
+
+    def reset(self, sim_now=None):
+        """Start a new window.
+
+        :param sim_now: current sim time, s
+        """
+        self.samples = []
+        self.count = 0
+        self.t0_wall = time.monotonic()
+        self.t0_sim = sim_now
+
+
+def spin_forever(node, executor):
+    """Spin until shutdown, always with a timeout (see the module docstring).
+
+    :param node: the node (its ``context`` decides when to stop)
+    :param executor: an executor holding the node
+    """
+    while ok(node.context):
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+
+def make_executor():
+    """Return an EventsExecutor, or the single-threaded one where it is missing."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:  # older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+
+
+def run(node_factory, args=None, spin=None):
+    """Run a node the ros2/demos way; return the process exit code.
+
+    :param node_factory: callable returning the node (after ``rclpy.init``)
+    :param args: command-line arguments for ``rclpy.init`` (default ``sys.argv``)
+    :param spin: optional ``f(node, executor)`` replacing :func:`spin_forever`
+    """
+    set_torch_threads(1)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    install_signal_handlers()
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        executor = make_executor()
+        executor.add_node(node)
+        (spin or spin_forever)(node, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, ParameterException) as exc:
+        # Bad parameters are a user error: one clear line, no traceback.
+        print(f'[error] invalid configuration: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,222 @@
+"""``hmppi_controller``: Energy-MPPI tracking plus computed torque, the fast level (200 Hz).
+
+Every cycle (a timer on sim time) takes the newest ``joint_states`` (+ ``odom``) and the
+newest ``reference_trajectory``, runs one :class:`~hmppi_ros.core.energy.EnergyController`
+step, turns its command into torques with eq. 1 + gravity
+(:class:`~hmppi_ros.core.computed_torque.ComputedTorque` on the simulator's PyBullet model) and
+publishes them on ``effort_controller/commands`` (and the base twist on ``cmd_vel``).
+
+The PD gains are the configured ones capped by :func:`stable_gains` for a zero-order hold of
+one control period (DESIGN §6: STORM's gains diverge at 200 Hz on the wrist). When the
+reference is older than ``reference_timeout`` the controller holds: it tracks a one-knot
+reference at the last reference's end (or at the current pose if none came yet). When
+``joint_states`` is older than ``state_timeout`` it stops publishing, and the simulator holds
+the arm itself after its ``command_timeout``.
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from . import base_node as bn
+from . import msgs
+from .core.config import ControllerConfig, READY_Q
+from .core.types import Reference
+from .ros_params import declare_config, default_sim_time
+
+LIVE = ('reference_timeout', 'state_timeout')
+
+
+def hold_reference(t, q, base=None):
+    """Return a one-knot reference that holds ``q`` (and the base pose) from time ``t``.
+
+    :param t: sim time, s
+    :param q: ``(7,)`` rad
+    :param base: ``(3,)`` or None
+    """
+    z = np.zeros((1, 7))
+    return Reference(times=np.array([t]), q=np.asarray(q, float)[None], qd=z, qdd=z,
+                     base=None if base is None else np.asarray(base, float)[None],
+                     base_vel=None if base is None else np.zeros((1, 3)))
+
+
+class ControllerNode(Node):
+    """Energy-MPPI + computed torque on a sim-time timer."""
+
+    def __init__(self):
+        super().__init__('hmppi_controller')
+        default_sim_time(self)
+        self.cfg, self.params = declare_config(self, ControllerConfig, live=LIVE)
+        cfg = self.cfg
+        bn.set_torch_threads(cfg.torch_threads)
+        from .core.computed_torque import ComputedTorque, stable_gains
+        from .core.energy import EnergyController
+        from .sim.dynamics import PyBulletDynamics
+        self.ctrl = EnergyController(cfg)
+        self.mobile = cfg.robot == 'mobile'
+        self.period = 1.0 / cfg.rate
+        # The PyBullet model is the simulator's own; ControllerConfig has no gravity parameter,
+        # so this assumes the sim's default 9.81 m/s^2.
+        dyn = PyBulletDynamics()
+        mdiag = np.diag(dyn.mass_matrix(np.asarray(READY_Q)))
+        self.kp, self.kd = stable_gains(cfg.kp, cfg.kd, mdiag, self.period, cfg.gain_margin)
+        self.torque = ComputedTorque(dyn, self.kp, self.kd)
+
+        self.js = None
+        self.js_wall = 0.0
+        self.odom = None
+        self.ref = None          # the newest reference from the planner
+        self.ref_stamp = None    # its header stamp, sim s
+        self.holding = None      # None until the first cycle; then True/False
+        self.stale_skips = 0
+        self.last_info = {}
+
+        self.pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
+                                             bn.QOS_STREAM)
+        self.pub_twist = (self.create_publisher(Twist, 'cmd_vel', bn.QOS_STREAM)
+                          if self.mobile else None)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_states,
+                                 bn.QOS_SENSOR)
+        if self.mobile:
+            self.create_subscription(Odometry, 'odom', self.on_odom, bn.QOS_SENSOR)
+        # Depth 1: only the newest plan matters; reliable, as the planner publishes.
+        self.create_subscription(JointTrajectory, 'reference_trajectory', self.on_reference,
+                                 bn.QOS_STREAM)
+        self.create_timer(self.period, self.control)  # node clock: sim time
+        self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
+        self.win = bn.Window()
+        self.win_latency = bn.Window()
+        self.win_age = bn.Window()
+        self.msg_cmd = Float64MultiArray()
+        self.msg_twist = Twist()
+        self.get_logger().info(
+            f'{cfg.robot} Energy-MPPI, {cfg.num_samples} samples x {cfg.horizon} steps at '
+            f'{cfg.rate:g} Hz (sim time); gains for a {1e3 * self.period:.1f} ms hold: kp '
+            f'{np.round(self.kp, 2).tolist()}, kd {np.round(self.kd, 3).tolist()}')
+
+    # ----------------------------------------------------------------------------------------
+    # Inputs.
+
+    def on_joint_states(self, msg):
+        """Keep the newest joint state and when it arrived (for the latency figure)."""
+        self.js = msg
+        self.js_wall = time.perf_counter()
+
+    def on_odom(self, msg):
+        """Keep the newest base odometry."""
+        self.odom = msg
+
+    def on_reference(self, msg):
+        """Convert and track a new reference; malformed ones are dropped with a warning."""
+        try:
+            ref = msgs.trajectory_to_reference(msg)
+            if self.mobile and ref.base is None:
+                raise ValueError('mobile controller needs base_x, base_y, base_yaw')
+            self.ctrl.set_reference(ref)
+        except ValueError as exc:
+            self.get_logger().warn(f'dropped reference_trajectory: {exc}',
+                                   throttle_duration_sec=1.0)
+            return
+        self.ref = ref
+        self.ref_stamp = msgs.to_sec(msg.header.stamp)
+        if self.holding:
+            self.get_logger().info('reference received: tracking')
+        self.holding = False
+
+    # ----------------------------------------------------------------------------------------
+    # Control.
+
+    def _maybe_hold(self, now, state):
+        """Switch to holding when the reference is missing or older than reference_timeout."""
+        fresh = self.ref is not None and now - self.ref_stamp <= self.cfg.reference_timeout
+        if fresh or self.holding:
+            return
+        if self.ref is not None:
+            q, base = self.ref.q[-1], None if self.ref.base is None else self.ref.base[-1]
+            where = 'the last reference end'
+        else:
+            q, base = state.q, state.base
+            where = 'the current pose'
+        self.ctrl.set_reference(hold_reference(now, q, base))
+        if self.holding is not None or self.ref is not None:
+            self.get_logger().warn(f'no fresh reference_trajectory (timeout '
+                                   f'{self.cfg.reference_timeout} s): holding at {where}')
+        self.holding = True
+
+    def control(self):
+        """One control cycle: state + reference -> Energy-MPPI -> torques."""
+        if self.js is None or (self.mobile and self.odom is None):
+            return
+        t0 = time.perf_counter()
+        now = bn.sim_seconds(self)
+        state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+        age = now - state.time
+        if age > self.cfg.state_timeout:
+            # No fresh measurement: publish nothing and let the sim's command timeout hold.
+            self.stale_skips += 1
+            return
+        self._maybe_hold(now, state)
+        try:
+            cmd = self.ctrl.step(state)
+        except ValueError as exc:
+            self.get_logger().error(f'control cycle skipped: {exc}', throttle_duration_sec=1.0)
+            return
+        tau = self.torque.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
+        self.pub_cmd.publish(msgs.float64_array(tau, msg=self.msg_cmd))
+        if self.mobile:
+            self.pub_twist.publish(msgs.twist(cmd.base_twist, msg=self.msg_twist))
+        t1 = time.perf_counter()
+        self.win.tick(1e3 * (t1 - t0))
+        self.win_latency.tick(1e3 * (t1 - self.js_wall))
+        self.win_age.tick(1e3 * max(age, 0.0))
+        self.last_info = cmd.info
+
+    # ----------------------------------------------------------------------------------------
+    # Diagnostics.
+
+    def publish_diagnostics(self):
+        """1 Hz: achieved rate, compute ms, state->torque latency, hold status."""
+        now = bn.sim_seconds(self)
+        wall_rate, sim_rate = self.win.rate(now)
+        values = {
+            'rate_hz': sim_rate if sim_rate is not None else wall_rate,
+            'rate_wall_hz': wall_rate,
+            'target_rate_hz': self.cfg.rate,
+            'holding': bool(self.holding),
+            'reference_age_s': -1.0 if self.ref_stamp is None else now - self.ref_stamp,
+            'stale_state_skips': self.stale_skips,
+            'torque_clipped_cycles': self.torque.clipped_count,
+            'kp': self.kp,
+            'kd': self.kd,
+        }
+        values.update(self.win.stats('compute_ms'))
+        values.update(self.win_latency.stats('latency_ms'))
+        values.update(self.win_age.stats('state_age_ms'))
+        for k in ('cost', 'ess'):
+            if k in self.last_info:
+                values[k] = float(self.last_info[k])
+        level, message = 'ok', 'holding' if self.holding else 'tracking'
+        if self.js is None:
+            level, message = 'warn', 'waiting for joint_states'
+        st = msgs.diagnostic_status('hmppi_controller: control', values, level, message)
+        self.pub_diag.publish(msgs.diagnostic_array(self.get_clock().now().to_msg(), [st]))
+        for w in (self.win, self.win_latency, self.win_age):
+            w.reset(now)
+        self.stale_skips = 0
+
+
+def main(args=None):
+    """Run the ``hmppi_controller`` node."""
+    return bn.run(ControllerNode, args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,281 @@
+"""``hmppi_planner``: the STORM-MPPI planner as a ROS node (the slow level, 10 Hz of sim time).
+
+Each cycle plans from the newest ``joint_states`` (+ ``odom``) and publishes the mean rollout
+on ``reference_trajectory``. In ``mode: single_level`` (the report's STORM baseline) it sends
+the first action as computed torques on ``effort_controller/commands`` (and ``cmd_vel``)
+itself, at its own rate, and no controller should run.
+
+"Reached" is DESIGN §3's rule: position error < ``goal_tolerance`` and orientation error
+< ``goal_orientation_tolerance`` held for 0.25 s of sim time. The error comes from ``ee_pose``
+(the simulator's true hand pose, 100 Hz) so the hold is timed finely; without ``ee_pose`` the
+planner's own forward kinematics of the joint state is used at the planning rate.
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from . import base_node as bn
+from . import msgs
+from .core.config import PlannerConfig, READY_Q
+from .ros_params import declare_config, default_sim_time
+
+HOLD_S = 0.25
+# Frames a goal may name: the world, and frames that coincide with it here (RViz's fixed frame
+# is often map; odom starts at the world origin on the mobile base).
+WORLD_FRAMES = ('', 'world', 'map', 'odom')
+EE_POSE_STALE_S = 0.5
+LIVE = ('goal_position', 'goal_orientation', 'goal_tolerance', 'goal_orientation_tolerance')
+
+
+class GoalTracker:
+    """Decides "reached": inside both tolerances, continuously, for ``hold_s`` of sim time.
+
+    ``reached`` is the current status (a push that moves the hand out clears it);
+    ``time_to_goal`` keeps the first success: sim time from the goal's arrival to the start
+    of the hold that reached it.
+
+    :param pos_tol: position tolerance, m
+    :param ori_tol: orientation tolerance, rad
+    :param hold_s: hold time, s
+    """
+
+    def __init__(self, pos_tol, ori_tol, hold_s=HOLD_S):
+        self.pos_tol, self.ori_tol, self.hold_s = pos_tol, ori_tol, hold_s
+        self.t_goal = None
+        self.new_goal(None)
+
+    def new_goal(self, t):
+        """Start timing a new goal that arrived at sim time ``t`` (None: at the next update).
+
+        :param t: sim time, s, or None
+        """
+        self.t_goal = t
+        self.hold_start = None
+        self.reached = False
+        self.time_to_goal = None
+        self.position_error = float('nan')
+        self.orientation_error = float('nan')
+
+    def update(self, t, pos_err, ori_err):
+        """Feed one error measurement at sim time ``t``; return ``reached``.
+
+        :param t: sim time, s
+        :param pos_err: m
+        :param ori_err: rad
+        """
+        if self.t_goal is None:
+            self.t_goal = t
+        self.position_error, self.orientation_error = float(pos_err), float(ori_err)
+        if pos_err < self.pos_tol and ori_err < self.ori_tol:
+            if self.hold_start is None:
+                self.hold_start = t
+            if t - self.hold_start >= self.hold_s - 1e-9 and not self.reached:
+                self.reached = True
+                if self.time_to_goal is None:
+                    self.time_to_goal = self.hold_start - self.t_goal
+        else:
+            self.hold_start = None
+            self.reached = False
+        return self.reached
+
+
+class PlannerNode(Node):
+    """STORM planner loop on sim time, goal input, reference (or torque) output, diagnostics."""
+
+    def __init__(self):
+        super().__init__('hmppi_planner')
+        default_sim_time(self)
+        self.cfg, self.params = declare_config(self, PlannerConfig, live=LIVE,
+                                               on_change=self.on_params)
+        cfg = self.cfg
+        bn.set_torch_threads(cfg.torch_threads)
+        from .core.storm import StormPlanner  # torch work starts here, after valid params
+        self.planner = StormPlanner(cfg)
+        self.mobile = cfg.robot == 'mobile'
+        self.single = cfg.mode == 'single_level'
+        self.tracker = GoalTracker(cfg.goal_tolerance, cfg.goal_orientation_tolerance)
+        self.goal = (np.asarray(cfg.goal_position, float),
+                     self.planner.goal_quaternion.copy())
+        self.js = None
+        self.odom = None
+        self.ee_time = None
+        self.last_plan = None
+
+        if self.single:
+            from .core.computed_torque import ComputedTorque, stable_gains
+            from .sim.dynamics import PyBulletDynamics
+            dyn = PyBulletDynamics()
+            mdiag = np.diag(dyn.mass_matrix(np.asarray(READY_Q)))
+            kp, kd = stable_gains(cfg.kp, cfg.kd, mdiag, 1.0 / cfg.rate, 0.3)
+            self.torque = ComputedTorque(dyn, kp, kd)
+            self.pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
+                                                 bn.QOS_STREAM)
+            self.pub_twist = (self.create_publisher(Twist, 'cmd_vel', bn.QOS_STREAM)
+                              if self.mobile else None)
+            self.get_logger().info(f'single_level: torques at {cfg.rate:g} Hz, kp '
+                                   f'{np.round(kp, 2).tolist()}, kd {np.round(kd, 3).tolist()}')
+        else:
+            self.pub_ref = self.create_publisher(JointTrajectory, 'reference_trajectory',
+                                                 bn.QOS_RELIABLE)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_states,
+                                 bn.QOS_SENSOR)
+        if self.mobile:
+            self.create_subscription(Odometry, 'odom', self.on_odom, bn.QOS_SENSOR)
+        self.create_subscription(PoseStamped, 'ee_pose', self.on_ee_pose, bn.QOS_SENSOR)
+        # Reliable: a goal is sent once and must not be lost (RViz's tool publishes reliable).
+        self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, bn.QOS_RELIABLE)
+        self.create_timer(1.0 / cfg.rate, self.plan)  # node clock: sim time
+        self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
+        self.win = bn.Window()
+        self.skipped = 0
+        self.get_logger().info(
+            f'{cfg.robot} planner, {cfg.mode}, {cfg.num_samples} samples x {cfg.horizon} steps '
+            f'at {cfg.rate:g} Hz (sim time); goal {self.goal[0].tolist()} '
+            f'{np.round(self.goal[1], 4).tolist()}')
+
+    # ----------------------------------------------------------------------------------------
+    # Inputs.
+
+    def on_joint_states(self, msg):
+        """Keep the newest joint state (converted only when a cycle uses it)."""
+        self.js = msg
+
+    def on_odom(self, msg):
+        """Keep the newest base odometry."""
+        self.odom = msg
+
+    def on_ee_pose(self, msg):
+        """Update the goal-reached tracker from the true hand pose."""
+        pos, quat = msgs.pose_arrays(msg)
+        t = msgs.to_sec(msg.header.stamp)
+        self.ee_time = t
+        self.tracker.update(t, float(np.linalg.norm(pos - self.goal[0])),
+                            msgs.quat_angle(quat, self.goal[1]))
+
+    def on_goal(self, msg):
+        """Validate and apply a goal from ``goal_pose`` (world frame)."""
+        pos, quat = msgs.pose_arrays(msg)
+        if msg.header.frame_id not in WORLD_FRAMES:
+            self.get_logger().error(
+                f'goal_pose rejected: frame "{msg.header.frame_id}" is not the world frame '
+                f'(accepted: {", ".join(repr(f) for f in WORLD_FRAMES)}; no TF here)')
+            return
+        self.set_goal(pos, quat, 'goal_pose')
+
+    def on_params(self, names):
+        """Apply accepted runtime parameter changes (goal and tolerances)."""
+        if {'goal_tolerance', 'goal_orientation_tolerance'} & set(names):
+            self.tracker.pos_tol = self.cfg.goal_tolerance
+            self.tracker.ori_tol = self.cfg.goal_orientation_tolerance
+        if {'goal_position', 'goal_orientation'} & set(names):
+            self.set_goal(self.cfg.goal_position, self.cfg.goal_orientation, 'parameters')
+
+    def set_goal(self, position, quaternion, source):
+        """Check a goal, hand it to the planner and restart the reached timer.
+
+        :param position: ``(3,)`` m, world
+        :param quaternion: ``(4,)`` x y z w
+        :param source: where it came from, for the log
+        :returns: True when accepted
+        """
+        try:
+            pos, quat, note = msgs.check_goal(position, quaternion)
+            self.planner.set_goal(pos, quat)
+        except ValueError as exc:
+            self.get_logger().error(f'goal from {source} rejected: {exc}')
+            return False
+        if note:
+            self.get_logger().info(f'goal from {source}: {note}')
+        self.goal = (pos, quat)
+        self.tracker.new_goal(bn.sim_seconds(self))
+        self.get_logger().info(f'new goal from {source}: position {np.round(pos, 4).tolist()} m,'
+                               f' orientation {np.round(quat, 4).tolist()}')
+        return True
+
+    # ----------------------------------------------------------------------------------------
+    # Planning.
+
+    def plan(self):
+        """One planning cycle on the newest state."""
+        if self.js is None or (self.mobile and self.odom is None):
+            self.skipped += 1
+            return
+        t0 = time.perf_counter()
+        try:
+            state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+            self.planner.set_state(state)
+            plan = self.planner.optimize()
+        except (ValueError, RuntimeError) as exc:
+            self.skipped += 1
+            self.get_logger().error(f'planning cycle skipped: {exc}', throttle_duration_sec=1.0)
+            return
+        if self.single:
+            cmd = plan.command
+            tau = self.torque.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
+            self.pub_cmd.publish(msgs.float64_array(tau))
+            if self.mobile:
+                self.pub_twist.publish(msgs.twist(cmd.base_twist))
+        else:
+            self.pub_ref.publish(msgs.reference_to_trajectory(plan.reference,
+                                                              mobile=self.mobile))
+        if self.ee_time is None or state.time - self.ee_time > EE_POSE_STALE_S:
+            # No simulator hand pose (a real robot, say): use our own kinematics instead.
+            pos_err, ori_err = self.planner.goal_error(state)
+            self.tracker.update(state.time, pos_err, ori_err)
+        self.last_plan = plan
+        self.win.tick(1e3 * (time.perf_counter() - t0))
+
+    # ----------------------------------------------------------------------------------------
+    # Diagnostics.
+
+    def publish_diagnostics(self):
+        """1 Hz: achieved rate, compute ms (median, max), goal errors, goal_reached."""
+        now = bn.sim_seconds(self)
+        wall_rate, sim_rate = self.win.rate(now)
+        tr = self.tracker
+        values = {
+            'rate_hz': sim_rate if sim_rate is not None else wall_rate,
+            'rate_wall_hz': wall_rate,
+            'target_rate_hz': self.cfg.rate,
+            'position_error_m': tr.position_error,
+            'orientation_error_rad': tr.orientation_error,
+            'goal_reached': tr.reached,
+            'time_to_goal_s': -1.0 if tr.time_to_goal is None else tr.time_to_goal,
+            'goal_position': self.goal[0],
+            'goal_orientation': self.goal[1],
+            'mode': self.cfg.mode,
+            'skipped_cycles': self.skipped,
+        }
+        if self.win.samples:
+            a = np.asarray(self.win.samples)
+            values['compute_ms_p50'] = float(np.median(a))
+            values['compute_ms_max'] = float(a.max())
+        if self.last_plan is not None:
+            for k in ('cost', 'ess'):
+                if k in self.last_plan.info:
+                    values[k] = float(self.last_plan.info[k])
+        level, message = 'ok', 'goal reached' if tr.reached else 'moving to the goal'
+        if self.js is None:
+            level, message = 'warn', 'waiting for joint_states'
+        st = msgs.diagnostic_status('hmppi_planner: planning', values, level, message)
+        self.pub_diag.publish(msgs.diagnostic_array(self.get_clock().now().to_msg(), [st]))
+        self.win.reset(now)
+        self.skipped = 0
+
+
+def main(args=None):
+    """Run the ``hmppi_planner`` node."""
+    return bn.run(PlannerNode, args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

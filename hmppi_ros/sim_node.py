@@ -1,0 +1,335 @@
+"""``hmppi_sim``: the PyBullet world as a ROS node, stepped at 1 kHz in real time.
+
+The node owns the clock: it publishes ``/clock`` after every physics step, and the planner and
+controller run on that sim time. Stepping is paced to the wall clock with a fixed ``dt``; after
+a late wake-up it catches up with a short burst of steps (never a longer ``dt``, which would
+change the physics), and past :data:`MAX_LAG_S` it drops the backlog so sim time slips behind
+instead of bursting for ever (the real-time factor in ``/diagnostics`` shows it).
+
+Commands follow the ros2_control effort convention: the latest torque vector is held (zero-order
+hold) every step until a newer one arrives; after ``command_timeout`` of sim time without one the
+arm holds itself (gravity compensation plus ``hold_damping``).
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist, WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from . import base_node as bn
+from . import msgs
+from .core.config import SimConfig
+from .ros_params import declare_config
+
+# Catch-up policy after a late tick: at most this many steps back to back before serving
+# callbacks again, and at most this much backlog before it is dropped.
+MAX_BURST = 10
+MAX_LAG_S = 0.05
+SCHED_PRIORITY = 50
+
+LIVE = ('command_timeout', 'hold_damping', 'max_push_force', 'max_push_duration',
+        'push.link', 'push.force', 'push.torque', 'push.duration')
+
+
+class SimNode(Node):
+    """PyBullet world, real-time stepping, state publishers, command subscribers, services."""
+
+    def __init__(self):
+        super().__init__('hmppi_sim')
+        self.cfg, self.params = declare_config(self, SimConfig, live=LIVE)
+        from .sim.world import World  # pybullet loads here, after the parameters are valid
+        self.world = World(self.cfg)
+        self.mobile = self.cfg.robot == 'mobile'
+        self.dt = 1.0 / self.cfg.physics_rate
+        self.pose_every = max(1, int(round(self.cfg.physics_rate / self.cfg.ee_pose_rate)))
+        # /clock stays monotonic across ~/reset: the world restarts at 0, the clock does not,
+        # so sim-time timers and stamps in the other nodes never see time jump back.
+        self.t_offset = 0.0
+        self.steps = 0
+        self.tau = None
+        self.tau_time = -1.0
+        self.twist = np.zeros(3)
+        self.twist_time = -1.0
+        self.holding = True
+        self.pushes = 0
+        self.dropped_cmds = 0
+        self.state = self.world.state()
+
+        self.pub_clock = self.create_publisher(Clock, '/clock', bn.QOS_STREAM)
+        self.pub_js = self.create_publisher(JointState, 'joint_states', bn.QOS_STREAM)
+        self.pub_pose = self.create_publisher(PoseStamped, 'ee_pose', bn.QOS_STREAM)
+        self.pub_odom = (self.create_publisher(Odometry, 'odom', bn.QOS_STREAM)
+                         if self.mobile else None)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
+        self.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                 self.on_command, bn.QOS_SENSOR)
+        if self.mobile:
+            self.create_subscription(Twist, 'cmd_vel', self.on_twist, bn.QOS_SENSOR)
+        self.create_subscription(WrenchStamped, '~/apply_wrench', self.on_wrench,
+                                 bn.QOS_RELIABLE)
+        self.create_service(Trigger, '~/push', self.on_push)
+        self.create_service(Trigger, '~/reset', self.on_reset)
+        self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
+
+        # Messages reused every step: the 1 kHz loop is the hot path of this process.
+        self.msg_clock = Clock()
+        self.msg_js = JointState()
+        self.msg_pose = PoseStamped()
+        self.msg_odom = Odometry()
+
+        self.win_steps = bn.Window()
+        self.win_cmds = bn.Window(capacity=0)
+        self.win_sim0 = self.sim_time()
+        self.late_ticks = 0
+        self.dropped_ticks = 0
+        self.fifo = False
+        if self.cfg.sched_fifo and self.cfg.real_time:
+            self.fifo, why = bn.try_sched_fifo(SCHED_PRIORITY)
+            (self.get_logger().info if self.fifo else self.get_logger().warn)(why)
+        else:
+            self.get_logger().info('SCHED_FIFO not requested (sched_fifo false or not real '
+                                   'time); running at normal priority')
+        self.get_logger().info(
+            f'{self.cfg.robot} world at {self.cfg.physics_rate:g} Hz, '
+            f'{"real time" if self.cfg.real_time else "as fast as possible"}, '
+            f'ee_pose every {self.pose_every} steps')
+        self.publish_state()
+
+    # ----------------------------------------------------------------------------------------
+    # Physics.
+
+    def sim_time(self):
+        """Return the published sim time, s (monotonic across resets)."""
+        return self.t_offset + self.world.time
+
+    def step_once(self):
+        """Apply the held command (or hold), step the world once, publish the state."""
+        t = self.world.time
+        if self.tau is not None and t - self.tau_time <= self.cfg.command_timeout:
+            tau = self.tau
+            self.holding = False
+        else:
+            # No fresh command: gravity compensation plus damping keeps the arm where it is.
+            tau = self.world.hold_torque(self.cfg.hold_damping)
+            self.holding = True
+        twist = None
+        if self.mobile:
+            fresh = t - self.twist_time <= self.cfg.command_timeout
+            twist = self.twist if fresh else np.zeros(3)
+        self.world.step(tau, twist)
+        self.state = self.world.state()
+        self.steps += 1
+        self.publish_state()
+
+    def publish_state(self):
+        """Publish /clock and joint_states (every step), ee_pose and odom (every N steps)."""
+        stamp = msgs.to_stamp(self.sim_time())
+        self.msg_clock.clock = stamp
+        self.pub_clock.publish(self.msg_clock)
+        st = self.state
+        msgs.joint_state(stamp, st.q, st.qd, self.world.applied_torque, msg=self.msg_js)
+        self.pub_js.publish(self.msg_js)
+        if self.steps % self.pose_every == 0:
+            pos, quat = self.world.ee_pose()
+            self.pub_pose.publish(msgs.pose_stamped(stamp, pos, quat, msg=self.msg_pose))
+            if self.mobile:
+                self.pub_odom.publish(msgs.odometry(stamp, st.base, st.base_vel,
+                                                    msg=self.msg_odom))
+
+    def spin(self, executor):
+        """Pace the physics to the wall clock while serving callbacks between steps.
+
+        :param executor: the executor holding this node
+        """
+        ctx = self.context
+        if not self.cfg.real_time:
+            while bn.ok(ctx):
+                t0 = time.perf_counter()
+                self.step_once()
+                self.win_steps.tick(1e3 * (time.perf_counter() - t0))
+                executor.spin_once(timeout_sec=0.0)
+            return
+        next_t = time.monotonic()
+        while bn.ok(ctx):
+            now = time.monotonic()
+            if now < next_t:
+                executor.spin_once(timeout_sec=next_t - now)
+                continue
+            if now - next_t > self.dt:
+                self.late_ticks += 1
+            n = 0
+            while now >= next_t and n < MAX_BURST:
+                t0 = time.perf_counter()
+                self.step_once()
+                self.win_steps.tick(1e3 * (time.perf_counter() - t0))
+                next_t += self.dt
+                n += 1
+            backlog = time.monotonic() - next_t
+            if backlog > MAX_LAG_S:
+                skipped = int(backlog / self.dt)
+                self.dropped_ticks += skipped
+                next_t += skipped * self.dt
+            # One callback between bursts keeps commands fresh without starving the physics.
+            executor.spin_once(timeout_sec=0.0)
+
+    # ----------------------------------------------------------------------------------------
+    # Inputs.
+
+    def on_command(self, msg):
+        """Store a torque command (zero-order hold); drop malformed ones with a warning."""
+        try:
+            tau = msgs.effort_command(msg, 7)
+        except ValueError as exc:
+            self.dropped_cmds += 1
+            self.get_logger().warn(f'dropped effort_controller/commands: {exc}',
+                                   throttle_duration_sec=1.0)
+            return
+        self.tau = tau
+        self.tau_time = self.world.time
+        self.win_cmds.tick()
+
+    def on_twist(self, msg):
+        """Store a base twist command (base frame); drop non-finite ones."""
+        v = msgs.twist_array(msg)
+        if not np.all(np.isfinite(v)):
+            self.dropped_cmds += 1
+            self.get_logger().warn('dropped non-finite cmd_vel', throttle_duration_sec=1.0)
+            return
+        self.twist = v
+        self.twist_time = self.world.time
+
+    def _check_wrench(self, force, torque):
+        """Return a reason string if the wrench is not acceptable, else None."""
+        f = np.asarray(force, dtype=float)
+        t = np.asarray(torque, dtype=float)
+        if f.shape != (3,) or t.shape != (3,):
+            return 'force and torque need 3 values each'
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(t))):
+            return 'non-finite force or torque'
+        fn = float(np.linalg.norm(f))
+        if fn > self.cfg.max_push_force:
+            return f'|force| = {fn:.1f} N exceeds max_push_force = {self.cfg.max_push_force} N'
+        return None
+
+    def on_wrench(self, msg):
+        """Hold a persistent wrench on ``header.frame_id`` (default push.link) until zeroed."""
+        link, force, torque = msgs.wrench_arrays(msg)
+        link = link or self.cfg.push.link
+        why = self._check_wrench(force, torque)
+        if why is not None:
+            self.get_logger().warn(f'rejected ~/apply_wrench on {link}: {why}')
+            return
+        try:
+            self.world.set_wrench(link, force, torque)
+        except (ValueError, KeyError) as exc:
+            self.get_logger().warn(f'rejected ~/apply_wrench on {link}: {exc}')
+            return
+        what = 'cleared' if not (np.any(force) or np.any(torque)) else 'holding'
+        self.get_logger().info(f'~/apply_wrench {what} on {link}: force {force.tolist()} N, '
+                               f'torque {torque.tolist()} N*m')
+
+    def on_push(self, request, response):
+        """Apply the ``push.*`` wrench for ``push.duration`` (Gazebo ApplyLinkWrench)."""
+        p = self.cfg.push
+        why = self._check_wrench(p.force, p.torque)
+        if why is None and p.duration < 0.0:
+            why = (f'a continuous push (duration {p.duration} s) exceeds max_push_duration = '
+                   f'{self.cfg.max_push_duration} s; publish ~/apply_wrench for a persistent '
+                   'wrench')
+        elif why is None and p.duration > self.cfg.max_push_duration:
+            why = (f'duration {p.duration} s exceeds max_push_duration = '
+                   f'{self.cfg.max_push_duration} s')
+        if why is not None:
+            response.success, response.message = False, f'push rejected: {why}'
+            self.get_logger().warn(response.message)
+            return response
+        if p.duration == 0.0:
+            response.success, response.message = True, 'duration 0: nothing applied'
+            return response
+        try:
+            self.world.push(p.link, np.asarray(p.force, float), np.asarray(p.torque, float),
+                            float(p.duration))
+        except (ValueError, KeyError) as exc:
+            response.success, response.message = False, f'push rejected: {exc}'
+            self.get_logger().warn(response.message)
+            return response
+        self.pushes += 1
+        response.success = True
+        response.message = (f'pushing {p.link} with force {list(p.force)} N, torque '
+                            f'{list(p.torque)} N*m for {p.duration} s from t = '
+                            f'{self.sim_time():.3f} s')
+        self.get_logger().info(response.message)
+        return response
+
+    def on_reset(self, request, response):
+        """Restore the initial state; the published clock keeps running forward."""
+        self.t_offset += self.world.time
+        self.world.reset()
+        self.tau = None
+        self.twist = np.zeros(3)
+        self.tau_time = self.twist_time = -1.0
+        self.state = self.world.state()
+        self.publish_state()
+        response.success = True
+        response.message = f'reset to the initial state at t = {self.sim_time():.3f} s'
+        self.get_logger().info(response.message)
+        return response
+
+    # ----------------------------------------------------------------------------------------
+    # Diagnostics.
+
+    def publish_diagnostics(self):
+        """1 Hz: real-time factor, achieved step rate, compute time, command health."""
+        wall_rate, _ = self.win_steps.rate()
+        wall_dt = max(time.monotonic() - self.win_steps.t0_wall, 1e-9)
+        sim_now = self.sim_time()
+        rtf = (sim_now - self.win_sim0) / wall_dt
+        cmd_rate, _ = self.win_cmds.rate()
+        values = {
+            'real_time_factor': rtf,
+            'step_rate_hz': wall_rate,
+            'target_rate_hz': self.cfg.physics_rate,
+            'sim_time_s': sim_now,
+            'command_rate_hz': cmd_rate,
+            'holding': self.holding,
+            'dropped_commands': self.dropped_cmds,
+            'late_ticks': self.late_ticks,
+            'dropped_ticks': self.dropped_ticks,
+            'pushes': self.pushes,
+            'sched_fifo': self.fifo,
+        }
+        values.update(self.win_steps.stats('step_compute_ms'))
+        level, message = 'ok', f'RTF {rtf:.3f}, {wall_rate:.0f} Hz'
+        if self.cfg.real_time and rtf < 0.9:
+            level = 'warn'
+            message += ' (behind real time)'
+        st = msgs.diagnostic_status('hmppi_sim: physics', values, level, message,
+                                    hardware_id='pybullet')
+        self.pub_diag.publish(msgs.diagnostic_array(msgs.to_stamp(sim_now), [st]))
+        self.win_steps.reset()
+        self.win_cmds.reset()
+        self.win_sim0 = sim_now
+        self.late_ticks = 0
+        self.dropped_ticks = 0
+
+    def close(self):
+        """Disconnect PyBullet."""
+        close = getattr(self.world, 'close', None)
+        if close is not None:
+            close()
+
+
+def main(args=None):
+    """Run the ``hmppi_sim`` node."""
+    return bn.run(SimNode, args=args, spin=lambda node, ex: node.spin(ex))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

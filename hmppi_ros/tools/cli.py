@@ -1,0 +1,564 @@
+"""The ``hmppi`` command: the parts of the ``ros2`` CLI this project needs, in plain rclpy.
+
+PyPI has no ``ros2cli``, ``launch`` or ``rosidl_runtime_py`` (DESIGN §6), so this tool covers
+topic listing and echo (any message type, printed as YAML), goals, pushes (parameters plus a
+service call), a live status line from ``/diagnostics`` and the bench/experiment entry points.
+
+Every wait here is on a graph event or a message with a timeout, never a fixed sleep: discovery
+takes 0.1 s usually and 2-2.6 s about one time in six (DESIGN §6).
+"""
+
+import argparse
+import array
+import importlib
+import math
+import os
+import sys
+import time
+
+EXIT_OK, EXIT_FAIL, EXIT_TIMEOUT, EXIT_CRASH = 0, 1, 2, 3
+OWN_TOPICS = {'/rosout', '/parameter_events'}
+
+
+# --------------------------------------------------------------------------------------------
+# Helpers that need no ROS.
+
+def to_plain(msg):
+    """Turn a ROS message into plain dicts/lists/numbers (like rosidl_runtime_py).
+
+    :param msg: a message, or any field value inside one
+    """
+    if hasattr(msg, 'get_fields_and_field_types'):
+        return {f: to_plain(getattr(msg, f)) for f in msg.get_fields_and_field_types()}
+    if isinstance(msg, bytes):
+        # byte / uint8 fields such as DiagnosticStatus.level arrive as bytes
+        return msg[0] if len(msg) == 1 else list(msg)
+    if isinstance(msg, array.array) or hasattr(msg, 'tolist'):
+        return msg.tolist()
+    if isinstance(msg, (list, tuple)):
+        return [to_plain(x) for x in msg]
+    return msg
+
+
+def to_yaml(msg, field=None):
+    """Render a message (or one dotted field of it) as YAML.
+
+    :param msg: a ROS message
+    :param field: optional dotted path, e.g. ``pose.position`` or ``status.0.values``
+    """
+    import yaml
+    data = to_plain(msg)
+    if field:
+        for part in field.split('.'):
+            data = data[int(part)] if isinstance(data, list) else data[part]
+    if not isinstance(data, (dict, list)):
+        return f'{data}\n'
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=99)
+
+
+def message_class(type_name):
+    """Import a message class from ``pkg/msg/Name`` (or ``pkg/Name``).
+
+    :param type_name: ROS type string
+    """
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    pkg, kind, name = parts
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+def absolute(topic):
+    """Return the absolute topic name (``joint_states`` -> ``/joint_states``).
+
+    :param topic: relative or absolute name
+    """
+    return topic if topic.startswith('/') else '/' + topic
+
+
+def rpy_quat(rpy):
+    """Return the xyzw quaternion of a roll, pitch, yaw triple (rad).
+
+    :param rpy: three angles
+    """
+    from ..msgs import rpy_to_quat
+    return rpy_to_quat(*rpy)
+
+
+# --------------------------------------------------------------------------------------------
+# A small rclpy session: one node, one executor, waits with timeouts.
+
+class Session:
+    """One rclpy context with a node for this command.
+
+    :param name: node name prefix (the pid is appended so several tools can run at once)
+    """
+
+    def __init__(self, name='hmppi_cli'):
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from .. import base_node as bn
+        self.rclpy = rclpy
+        self.bn = bn
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        bn.install_signal_handlers()
+        self.node = rclpy.create_node(f'{name}_{os.getpid()}')
+        self.executor = bn.make_executor()
+        self.executor.add_node(self.node)
+
+    def ok(self):
+        """Return True until Ctrl-C / SIGTERM."""
+        return self.bn.ok(self.node.context)
+
+    def spin_for(self, seconds):
+        """Serve callbacks for up to ``seconds`` (returns early on Ctrl-C).
+
+        :param seconds: wall time
+        """
+        end = time.monotonic() + seconds
+        while self.ok():
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.1))
+
+    def wait(self, predicate, timeout):
+        """Spin until ``predicate()`` is true; return False on timeout or Ctrl-C.
+
+        :param predicate: callable
+        :param timeout: s
+        """
+        end = time.monotonic() + timeout
+        while self.ok():
+            if predicate():
+                return True
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+        return False
+
+    def wait_future(self, future, timeout):
+        """Spin until the future is done; return its result or None.
+
+        :param future: rclpy Future
+        :param timeout: s
+        """
+        if not self.wait(future.done, timeout):
+            return None
+        return future.result()
+
+    def topic_types(self):
+        """Return ``{topic: [types]}`` as the graph knows it now."""
+        return dict(self.node.get_topic_names_and_types())
+
+    def close(self):
+        """Destroy the node and shut the context down."""
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def _domain_hint():
+    return (f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0 (unset)")}, '
+            f'ROS_AUTOMATIC_DISCOVERY_RANGE='
+            f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "(unset)")}')
+
+
+def _find_topic(s, topic, timeout):
+    """Wait until ``topic`` has exactly one type in the graph; return it or None."""
+    found = {}
+
+    def seen():
+        types = s.topic_types().get(topic)
+        if types:
+            found['types'] = types
+            return True
+        return False
+
+    if not s.wait(seen, timeout):
+        print(f'topic {topic} not found within {timeout:g} s ({_domain_hint()})',
+              file=sys.stderr)
+        return None
+    if len(found['types']) > 1:
+        print(f'topic {topic} has several types {found["types"]}; cannot echo',
+              file=sys.stderr)
+        return None
+    return found['types'][0]
+
+
+# --------------------------------------------------------------------------------------------
+# Subcommands.
+
+def cmd_topics(args):
+    """List topics (with types), once the graph has settled."""
+    s = Session()
+    try:
+        state = {'last': None, 'since': time.monotonic()}
+
+        def settled():
+            names = {t for t in s.topic_types() if t not in OWN_TOPICS}
+            if names != state['last']:
+                state['last'], state['since'] = names, time.monotonic()
+            # Stable for 0.5 s after something foreign appeared: discovery is done enough.
+            return bool(names) and time.monotonic() - state['since'] > 0.5
+
+        s.wait(settled, args.timeout)
+        for name, types in sorted(s.topic_types().items()):
+            print(f'{name} {" ".join(types)}' if args.types else name)
+        return EXIT_OK
+    finally:
+        s.close()
+
+
+def cmd_echo(args):
+    """Print messages of any topic as YAML, or their rate with ``--hz``."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    topic = absolute(args.topic)
+    s = Session()
+    try:
+        type_name = _find_topic(s, topic, args.timeout)
+        if type_name is None:
+            return EXIT_TIMEOUT
+        cls = message_class(type_name)
+        # Best effort matches reliable and best-effort writers; depth 10 keeps simultaneous
+        # samples from several publishers (/diagnostics has three).
+        qos = QoSProfile(depth=10 if not args.hz else 100, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
+        st = {'n': 0, 'stamps': [], 'reports': 0}
+
+        def on_msg(msg):
+            st['n'] += 1
+            if args.hz:
+                st['stamps'].append(time.monotonic())
+                return
+            if args.count and st['n'] > args.count:
+                return
+            sys.stdout.write(to_yaml(msg, args.field) + '---\n')
+            sys.stdout.flush()
+
+        s.node.create_subscription(cls, topic, on_msg, qos, raw=args.hz)
+        if not s.wait(lambda: st['n'] > 0, args.timeout):
+            if s.ok():
+                print(f'no message on {topic} ({type_name}) within {args.timeout:g} s',
+                      file=sys.stderr)
+                return EXIT_TIMEOUT
+            return EXIT_OK
+        if not args.hz:
+            s.wait(lambda: bool(args.count) and st['n'] >= args.count, math.inf)
+            return EXIT_OK
+        while s.ok():
+            s.spin_for(1.0)
+            stamps, st['stamps'] = st['stamps'], st['stamps'][-1:]
+            if len(stamps) < 2:
+                print(f'{topic}: no new messages')
+            else:
+                periods = [b - a for a, b in zip(stamps, stamps[1:])]
+                mean = sum(periods) / len(periods)
+                sd = math.sqrt(sum((p - mean) ** 2 for p in periods) / len(periods))
+                print(f'{topic}: average rate {1.0 / mean:.1f} Hz  min {1e3 * min(periods):.2f}'
+                      f' ms  max {1e3 * max(periods):.2f} ms  std dev {1e3 * sd:.2f} ms  '
+                      f'window {len(periods)}')
+            sys.stdout.flush()
+            st['reports'] += 1
+            if args.count and st['reports'] >= args.count:
+                break
+        return EXIT_OK
+    finally:
+        s.close()
+
+
+def cmd_goal(args):
+    """Publish one goal pose (world frame) on goal_pose."""
+    from geometry_msgs.msg import PoseStamped
+    from .. import base_node as bn
+    from .. import msgs
+    quat = rpy_quat(args.rpy)
+    s = Session()
+    try:
+        pub = s.node.create_publisher(PoseStamped, args.topic, bn.QOS_RELIABLE)
+        if not s.wait(lambda: pub.get_subscription_count() > 0, args.timeout):
+            print(f'no subscriber on {args.topic} within {args.timeout:g} s (is hmppi_planner '
+                  f'running? {_domain_hint()})', file=sys.stderr)
+            return EXIT_TIMEOUT
+        msg = msgs.pose_stamped(s.node.get_clock().now().to_msg(), args.xyz, quat,
+                                frame_id=args.frame)
+        pub.publish(msg)
+        from rclpy.duration import Duration
+        acked = pub.wait_for_all_acked(Duration(seconds=args.timeout))
+        print(f'goal sent: position {list(args.xyz)} m, orientation (xyzw) '
+              f'{[round(float(v), 6) for v in quat]}, frame {args.frame}'
+              + ('' if acked else ' (delivery not acknowledged)'))
+        return EXIT_OK if acked else EXIT_FAIL
+    finally:
+        s.close()
+
+
+def cmd_push(args):
+    """Set hmppi_sim's push.* parameters, then call its ~/push service."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from std_srvs.srv import Trigger
+    node_name = absolute(args.node)
+    s = Session()
+    try:
+        pc = AsyncParameterClient(s.node, node_name)
+        if not pc.wait_for_services(timeout_sec=args.timeout):
+            print(f'{node_name} parameter services not found within {args.timeout:g} s '
+                  f'({_domain_hint()})', file=sys.stderr)
+            return EXIT_TIMEOUT
+        params = [Parameter('push.force', Parameter.Type.DOUBLE_ARRAY,
+                            [float(v) for v in args.force]),
+                  Parameter('push.torque', Parameter.Type.DOUBLE_ARRAY,
+                            [float(v) for v in (args.torque or (0.0, 0.0, 0.0))])]
+        if args.duration is not None:
+            params.append(Parameter('push.duration', Parameter.Type.DOUBLE,
+                                    float(args.duration)))
+        if args.link is not None:
+            params.append(Parameter('push.link', Parameter.Type.STRING, args.link))
+        res = s.wait_future(pc.set_parameters(params), args.timeout)
+        if res is None:
+            print('setting push parameters timed out', file=sys.stderr)
+            return EXIT_TIMEOUT
+        bad = [(p.name, r.reason) for p, r in zip(params, res.results) if not r.successful]
+        if bad:
+            for name, reason in bad:
+                print(f'parameter {name} rejected: {reason}', file=sys.stderr)
+            return EXIT_FAIL
+        cli = s.node.create_client(Trigger, f'{node_name}/push')
+        if not s.wait(cli.service_is_ready, args.timeout):
+            print(f'service {node_name}/push not available', file=sys.stderr)
+            return EXIT_TIMEOUT
+        result = s.wait_future(cli.call_async(Trigger.Request()), args.timeout)
+        if result is None:
+            print('push service call timed out', file=sys.stderr)
+            return EXIT_TIMEOUT
+        print(f'success: {str(result.success).lower()}\nmessage: {result.message}')
+        return EXIT_OK if result.success else EXIT_FAIL
+    finally:
+        s.close()
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    # A zombie (exited, not yet reaped by its parent) counts as dead.
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return True
+
+
+def _fmt(v, spec, unit=''):
+    return '-' if not isinstance(v, (int, float)) or isinstance(v, bool) \
+        else f'{v:{spec}}{unit}'
+
+
+def status_line(diag):
+    """Format the one-line status from the latest ``{status name: values}``.
+
+    :param diag: merged :func:`hmppi_ros.msgs.diagnostics_dict` output
+    """
+    sim = next((v for k, v in diag.items() if k.startswith('hmppi_sim')), {})
+    plan = next((v for k, v in diag.items() if k.startswith('hmppi_planner')), {})
+    ctrl = next((v for k, v in diag.items() if k.startswith('hmppi_controller')), {})
+    reached = plan.get('goal_reached')
+    parts = [
+        f't {_fmt(sim.get("sim_time_s"), ".1f", " s")}',
+        f'EE err {_fmt(plan.get("position_error_m"), ".4f", " m")} '
+        f'{_fmt(plan.get("orientation_error_rad"), ".3f", " rad")}',
+        f'sim RTF {_fmt(sim.get("real_time_factor"), ".2f")} '
+        f'{_fmt(sim.get("step_rate_hz"), ".0f", " Hz")}',
+        f'ctrl {_fmt(ctrl.get("rate_hz"), ".0f", " Hz")} '
+        f'{_fmt(ctrl.get("compute_ms_p50"), ".1f", " ms")}',
+        f'plan {_fmt(plan.get("rate_hz"), ".1f", " Hz")} '
+        f'{_fmt(plan.get("compute_ms_p50"), ".0f", " ms")}',
+        'goal ' + ('reached' if reached is True else '-' if reached is None else 'pending'),
+    ]
+    return ' | '.join(parts)
+
+
+def cmd_status(args):
+    """Print a live status line from /diagnostics; optionally wait for goal_reached."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from .. import base_node as bn
+    from .. import msgs
+    s = Session()
+    tty = sys.stdout.isatty()
+    try:
+        diag = {}
+        st = {'reached': False, 'new': False}
+
+        def on_diag(msg):
+            d = msgs.diagnostics_dict(msg)
+            diag.update(d)
+            st['new'] = True
+            for name, values in d.items():
+                if name.startswith('hmppi_planner') and values.get('goal_reached') is True:
+                    st['reached'] = True
+
+        s.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, bn.QOS_RELIABLE)
+        start = time.monotonic()
+        last_print = 0.0
+        while s.ok():
+            s.spin_for(0.2)
+            dead = [p for p in args.pid if not _pid_alive(p)]
+            if dead:
+                if tty:
+                    print()
+                print(f'[status] process {dead} exited', file=sys.stderr)
+                return EXIT_CRASH
+            now = time.monotonic()
+            if st['new'] and now - last_print >= args.period:
+                st['new'] = False
+                last_print = now
+                line = status_line(diag)
+                if tty:
+                    sys.stdout.write('\r\033[K' + line)
+                else:
+                    sys.stdout.write(line + '\n')
+                sys.stdout.flush()
+                if args.once:
+                    if tty:
+                        print()
+                    return EXIT_OK
+            if args.wait_goal and st['reached']:
+                if tty:
+                    print()
+                print('[status] goal reached: ' + status_line(diag))
+                return EXIT_OK
+            if args.timeout and now - start > args.timeout:
+                if tty:
+                    print()
+                what = 'goal not reached' if args.wait_goal else 'stopped'
+                print(f'[status] timeout after {args.timeout:g} s: {what}; last: '
+                      + (status_line(diag) if diag else 'no /diagnostics received '
+                         f'({_domain_hint()})'), file=sys.stderr)
+                return EXIT_TIMEOUT if args.wait_goal else EXIT_OK
+        if tty:
+            print()
+        return EXIT_OK
+    finally:
+        s.close()
+
+
+def cmd_domain(args):
+    """Print a ROS_DOMAIN_ID with no participant on this host."""
+    from .domain import pick_domain
+    try:
+        print(pick_domain(args.lo, args.hi, exclude=args.exclude))
+    except RuntimeError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_FAIL
+    return EXIT_OK
+
+
+def cmd_bench(argv):
+    """Delegate to hmppi_ros.tools.bench.main(argv)."""
+    try:
+        from . import bench
+    except ImportError as exc:
+        print(f'hmppi bench: hmppi_ros.tools.bench is not available ({exc})', file=sys.stderr)
+        return EXIT_FAIL
+    return bench.main(argv) or 0
+
+
+def cmd_experiment(argv):
+    """Delegate to hmppi_ros.experiments.cli.main(argv)."""
+    try:
+        mod = importlib.import_module('hmppi_ros.experiments.cli')
+    except ImportError as exc:
+        print(f'hmppi experiment: the experiments package has no cli module yet ({exc})',
+              file=sys.stderr)
+        return EXIT_FAIL
+    return mod.main(argv) or 0
+
+
+# --------------------------------------------------------------------------------------------
+
+def build_parser():
+    """Return the argparse parser of ``hmppi``."""
+    p = argparse.ArgumentParser(
+        prog='hmppi', description='Tools for the hmppi_ros nodes (stand-in for the ros2 CLI).')
+    sub = p.add_subparsers(dest='cmd', required=True, metavar='COMMAND')
+
+    t = sub.add_parser('topics', help='list topics (waits for discovery)')
+    t.add_argument('-t', '--types', action='store_true', help='also print message types')
+    t.add_argument('--timeout', type=float, default=5.0, help='discovery wait, s')
+    t.set_defaults(func=cmd_topics)
+
+    e = sub.add_parser('echo', help='print messages of a topic as YAML')
+    e.add_argument('topic', help='topic name, e.g. ee_pose or /diagnostics')
+    e.add_argument('--count', '-n', type=int, default=0,
+                   help='stop after N messages (with --hz: after N reports)')
+    e.add_argument('--hz', action='store_true', help='print the receive rate once a second')
+    e.add_argument('--field', help='print only this dotted field, e.g. pose.position')
+    e.add_argument('--timeout', type=float, default=10.0,
+                   help='wait for the topic and its first message, s')
+    e.set_defaults(func=cmd_echo)
+
+    g = sub.add_parser('goal', help='send an end-effector goal pose (world frame)')
+    g.add_argument('xyz', nargs=3, type=float, metavar=('X', 'Y', 'Z'), help='position, m')
+    g.add_argument('--rpy', nargs=3, type=float, default=(math.pi, 0.0, 0.0),
+                   metavar=('R', 'P', 'Y'),
+                   help='orientation roll pitch yaw, rad (default pi 0 0: gripper down)')
+    g.add_argument('--frame', default='world', help='frame_id (the planner accepts world)')
+    g.add_argument('--topic', default='goal_pose')
+    g.add_argument('--timeout', type=float, default=10.0, help='wait for the planner, s')
+    g.set_defaults(func=cmd_goal)
+
+    u = sub.add_parser('push', help='push a link of the simulated robot')
+    u.add_argument('--force', nargs=3, type=float, required=True, metavar=('FX', 'FY', 'FZ'),
+                   help='force in the world frame, N')
+    u.add_argument('--torque', nargs=3, type=float, metavar=('TX', 'TY', 'TZ'),
+                   help='torque in the world frame, N*m (default 0)')
+    u.add_argument('--duration', type=float, help='s (default: the sim\'s push.duration)')
+    u.add_argument('--link', help='link name (default: the sim\'s push.link, panda_hand)')
+    u.add_argument('--node', default='hmppi_sim', help='sim node name')
+    u.add_argument('--timeout', type=float, default=10.0, help='wait for the sim, s')
+    u.set_defaults(func=cmd_push)
+
+    s = sub.add_parser('status', help='live one-line status from /diagnostics')
+    s.add_argument('--wait-goal', action='store_true',
+                   help='exit 0 once the planner reports goal_reached')
+    s.add_argument('--timeout', type=float, default=0.0,
+                   help='give up after S seconds (exit 2 with --wait-goal); 0 = never')
+    s.add_argument('--pid', type=int, action='append', default=[],
+                   help='exit 3 when this process has exited (repeatable)')
+    s.add_argument('--period', type=float, default=1.0, help='seconds between lines')
+    s.add_argument('--once', action='store_true', help='print one line and exit')
+    s.set_defaults(func=cmd_status)
+
+    d = sub.add_parser('domain', help='print a ROS_DOMAIN_ID unused on this host')
+    d.add_argument('--lo', type=int, default=0)
+    d.add_argument('--hi', type=int, default=101)
+    d.add_argument('--exclude', type=int, action='append', default=[])
+    d.set_defaults(func=cmd_domain)
+
+    sub.add_parser('bench', add_help=False, help='benchmarks (hmppi bench --help)')
+    sub.add_parser('experiment', add_help=False,
+                   help='experiments: NAME [--config FILE] [--goals FILE] [--out DIR] [--ros]')
+    return p
+
+
+def main(argv=None):
+    """Entry point of the ``hmppi`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # bench and experiment own their arguments: hand everything after the name over untouched.
+    if argv and argv[0] == 'bench':
+        return cmd_bench(argv[1:])
+    if argv and argv[0] == 'experiment':
+        return cmd_experiment(argv[1:])
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Thin wrapper: hmppi experiment NAME [--config FILE] [--goals FILE] [--out DIR] [--ros].
+# Joins the newest scripts/run.sh stack (log/latest/ros_env) unless ROS_DOMAIN_ID is exported.
+set -eo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+source "$root/scripts/setup.sh"
+if [ -z "${ROS_DOMAIN_ID:-}" ] && [ -f "$root/log/latest/ros_env" ]; then
+  source "$root/log/latest/ros_env"
+fi
+exec hmppi experiment "$@"

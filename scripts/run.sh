@@ -1,0 +1,183 @@
+#!/usr/bin/env bash
+# Run the whole stack: hmppi_sim (1 kHz), hmppi_planner (10 Hz), hmppi_controller (200 Hz).
+#
+# Usage: scripts/run.sh [fixed|mobile] [--single-level] [--gui] [--goal X Y Z] [--keep]
+#                       [--timeout S] [--only sim,planner,controller] [--params FILE]
+#                       [--set NODE:NAME:=VALUE]...
+#
+# Exits 0 once the planner reports goal_reached, 2 on timeout, 3 when a node dies (its log tail
+# is printed); with --keep it runs until Ctrl-C. Ctrl-C or SIGTERM stops all nodes cleanly.
+# Logs: log/run_<time>/{sim,planner,controller}.log (log/latest points at the newest run;
+# HMPPI_LOG_DIR replaces log/).
+# Join from another shell: the scripts/*.sh wrappers pick up log/latest/ros_env by themselves.
+set -eo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+usage() { sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+
+robot=fixed
+single=0
+gui=0
+keep=0
+goal=()
+timeout=""
+only="sim,planner,controller"
+params=""
+sets=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    fixed|mobile) robot="$1" ;;
+    --single-level) single=1 ;;
+    --gui) gui=1 ;;
+    --keep) keep=1 ;;
+    --goal)
+      [ $# -ge 4 ] || { echo "[run] --goal needs X Y Z" >&2; exit 64; }
+      goal=("$2" "$3" "$4"); shift 3 ;;
+    --timeout) [ $# -ge 2 ] || { echo "[run] --timeout needs S" >&2; exit 64; }
+      timeout="$2"; shift ;;
+    --only) [ $# -ge 2 ] || { echo "[run] --only needs a list" >&2; exit 64; }
+      only="$2"; shift ;;
+    --params) [ $# -ge 2 ] || { echo "[run] --params needs FILE" >&2; exit 64; }
+      params="$2"; shift ;;
+    --set) [ $# -ge 2 ] || { echo "[run] --set needs NODE:NAME:=VALUE" >&2; exit 64; }
+      sets+=("$2"); shift ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "[run] unknown argument: $1" >&2; usage >&2; exit 64 ;;
+  esac
+  shift
+done
+[ -n "$timeout" ] || { [ "$robot" = mobile ] && timeout=240 || timeout=120; }
+
+source "$root/scripts/setup.sh"
+set +e  # from here on we look at exit codes ourselves
+cd "$root"
+params="${params:-$root/config/${robot}_base.yaml}"
+[ -f "$params" ] || { echo "[run] no such params file: $params" >&2; exit 64; }
+
+# A double parameter must be written as a double on the ROS command line ("1" is an integer).
+float() { awk -v v="$1" 'BEGIN { printf "%.6f", v }'; }
+for v in "${goal[@]}"; do
+  awk -v v="$v" 'BEGIN { exit !(v ~ /^[-+]?([0-9]+[.]?[0-9]*|[.][0-9]+)([eE][-+]?[0-9]+)?$/) }' \
+    || { echo "[run] --goal: not a number: $v" >&2; exit 64; }
+done
+# kill -0 also succeeds on a zombie (exited, not yet reaped): look at the process state.
+alive() {
+  local s
+  s="$(cat "/proc/$1/stat" 2>/dev/null)" || return 1
+  s="${s##*) }"
+  [ "${s%% *}" != Z ]
+}
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  ROS_DOMAIN_ID="$(hmppi domain)" || { echo "[run] no free ROS_DOMAIN_ID" >&2; exit 1; }
+fi
+export ROS_DOMAIN_ID
+export OMP_NUM_THREADS=1
+
+logbase="${HMPPI_LOG_DIR:-$root/log}"
+logdir="$logbase/run_$(date +%Y%m%d_%H%M%S)_$$"
+mkdir -p "$logdir"
+ln -sfn "$logdir" "$logbase/latest"
+printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=%s\n' \
+  "$ROS_DOMAIN_ID" "$ROS_AUTOMATIC_DISCOVERY_RANGE" > "$logdir/ros_env"
+
+# Per-node overrides.
+sim_args=()
+planner_args=()
+controller_args=()
+[ "$gui" = 1 ] && sim_args+=(-p gui:=true)
+if [ "$single" = 1 ]; then
+  planner_args+=(-p mode:=single_level)
+  # The planner's torques come every 1/rate s: the sim must hold them that long, not 50 ms.
+  sim_args+=(-p command_timeout:=0.25)
+  only="${only//,controller/}"; only="${only//controller,/}"
+  [ "$only" = controller ] && only=""
+fi
+if [ ${#goal[@]} -eq 3 ]; then
+  planner_args+=(-p "goal_position:=[$(float "${goal[0]}"), $(float "${goal[1]}"), $(float "${goal[2]}")]")
+fi
+for s in "${sets[@]}"; do
+  node="${s%%:*}"; rule="${s#*:}"
+  case "$node" in
+    sim) sim_args+=(-p "$rule") ;;
+    planner) planner_args+=(-p "$rule") ;;
+    controller) controller_args+=(-p "$rule") ;;
+    *) echo "[run] --set wants sim|planner|controller:NAME:=VALUE, got $s" >&2; exit 64 ;;
+  esac
+done
+
+pids=()
+names=()
+stopping=0
+
+cleanup() {
+  [ "$stopping" = 1 ] && return
+  stopping=1
+  trap '' INT TERM
+  [ -n "${status_pid:-}" ] && kill -TERM "$status_pid" 2>/dev/null
+  # SIGTERM, not SIGINT: the nodes treat a second SIGINT (after the terminal's Ctrl-C) as
+  # "interrupt now", while SIGTERM always means "shut down cleanly".
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
+  local deadline=$((SECONDS + 8))
+  for pid in "${pids[@]}"; do
+    while alive "$pid" && [ $SECONDS -lt $deadline ]; do sleep 0.1; done
+    if alive "$pid"; then
+      echo "[run] pid $pid did not stop; killing it" >&2
+      kill -KILL "$pid" 2>/dev/null
+    fi
+  done
+  wait 2>/dev/null
+  # Shared memory of participants that died without cleaning up (live ones are kept).
+  fastdds shm clean >/dev/null 2>&1 || true
+}
+trap 'cleanup; exit 130' INT
+trap 'cleanup; exit 143' TERM
+trap cleanup EXIT
+
+start() {
+  local name="$1"; shift
+  "$@" > "$logdir/$name.log" 2>&1 &
+  pids+=($!)
+  names+=("$name")
+}
+
+has() { [[ ",$only," == *",$1,"* ]]; }
+has sim && start sim hmppi_sim --ros-args --params-file "$params" "${sim_args[@]}"
+has planner && start planner hmppi_planner --ros-args --params-file "$params" "${planner_args[@]}"
+has controller && start controller hmppi_controller --ros-args --params-file "$params" \
+  "${controller_args[@]}"
+[ ${#pids[@]} -gt 0 ] || { echo "[run] nothing to start (--only $only)" >&2; exit 64; }
+
+mode=hierarchical; [ "$single" = 1 ] && mode=single_level
+echo "[run] $robot robot, $mode, nodes: ${names[*]} (pids ${pids[*]})"
+echo "[run] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
+echo "[run] logs in ${logdir#"$root"/}; watch with: scripts/echo.sh ee_pose"
+
+status_args=()
+for pid in "${pids[@]}"; do status_args+=(--pid "$pid"); done
+if [ "$keep" = 1 ]; then
+  hmppi status "${status_args[@]}" &
+else
+  hmppi status --wait-goal --timeout "$timeout" "${status_args[@]}" &
+fi
+status_pid=$!
+# `wait` (not a foreground command) so a trapped signal runs the cleanup at once.
+wait "$status_pid"
+rc=$?
+status_pid=""
+
+case $rc in
+  0) [ "$keep" = 1 ] || echo "[run] done: goal reached" ;;
+  2) echo "[run] failed: goal not reached within $timeout s (logs in ${logdir#"$root"/})" >&2 ;;
+  3)
+    for i in "${!pids[@]}"; do
+      if ! alive "${pids[$i]}"; then
+        wait "${pids[$i]}"; code=$?
+        echo "[run] failed: ${names[$i]} exited with code $code; last lines of its log:" >&2
+        tail -n 15 "$logdir/${names[$i]}.log" | sed 's/^/    /' >&2
+      fi
+    done ;;
+  *) echo "[run] status monitor ended with code $rc" >&2 ;;
+esac
+exit $rc
