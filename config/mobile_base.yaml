@@ -7,6 +7,9 @@ hmppi_sim:
     gravity: 9.81             # m/s^2
     initial_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # rad
     initial_base: [0.0, 0.0, 0.0]   # x m, y m, yaw rad
+    arm_mount: [0.0, 0.0, 0.34]     # m, panda_link0 in base_link (same as planner/controller)
+    joint_damping: 0.0        # PyBullet joint damping of the arm joints
+    link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
     ee_pose_rate: 100.0       # Hz
     command_timeout: 0.05     # s
     push:

@@ -35,23 +35,51 @@ class DynamicsModel(Protocol):
 def stable_gains(kp, kd, mass_diag, period, margin):
     """Scale PD gains so that a zero-order hold of length ``period`` stays stable.
 
-    Each joint's damping is capped at ``margin * M_ii / period``; the stiffness is capped so the
-    joint keeps a damping ratio of at least 0.7 (``Kp <= Kd^2 / (2 M_ii)`` once Kd is capped).
+    Criterion: the largest eigenvalue of ``period * M^-1 Kd`` stays at or below ``margin``
+    (the held damping term must not overshoot within one hold). With ``mass_diag`` a ``(7,)``
+    diagonal this is the per-joint rule ``Kd_i period / M_ii <= margin``. A diagonal ignores
+    the coupling, though: at the ready pose the true eigenvalue is about twice the per-joint
+    ratio, and where joints 1 and 3 line up (``q2`` near 0) the mode ``q1 - q3`` has a few
+    hundredths of a kg m^2, so gains capped from the ready-pose diagonal diverge there (sim
+    test in ``test/test_sim_computed_torque.py``). Pass full mass matrices, ``(7, 7)`` or a
+    stack ``(N, 7, 7)`` sampled over the postures to be visited (or the current ``M`` every
+    cycle), to get gains that satisfy the criterion on each of them:
+
+    1. each joint's damping is capped at ``margin * m_i / period`` with ``m_i = 1 / (M^-1)_ii``,
+       the inertia the joint sees with the other joints free (``m_i = M_ii`` for a diagonal),
+       the smallest over the stack;
+    2. if the coupled eigenvalue is still above ``margin``, all damping gains are scaled down
+       by the same factor until it is not;
+    3. a joint whose damping was reduced gets its stiffness capped so it keeps a damping ratio
+       of at least 0.7 (``Kp <= Kd^2 / (2 m_i)``).
 
     :param kp: ``(7,)`` nominal stiffness, N*m/rad
     :param kd: ``(7,)`` nominal damping, N*m*s/rad
-    :param mass_diag: ``(7,)`` diagonal of M at a typical posture, kg*m^2
+    :param mass_diag: ``(7,)`` diagonal of M at a typical posture, or full mass matrices
+        ``(7, 7)`` / ``(N, 7, 7)``, kg*m^2
     :param period: command period (zero-order hold), s
-    :param margin: largest allowed ``Kd dt / M_ii``
+    :param margin: largest allowed eigenvalue of ``period * M^-1 Kd`` (``Kd dt / M_ii``)
     :returns: ``(kp, kd)`` numpy arrays
     """
     kp = np.asarray(kp, dtype=float)
     kd = np.asarray(kd, dtype=float)
     m = np.asarray(mass_diag, dtype=float)
-    kd_cap = margin * m / period
-    kd_s = np.minimum(kd, kd_cap)
+    if m.ndim == 1:
+        # Diagonal: the per-joint rule is exact and needs no eigenvalues.
+        m_eff = m
+        kd_s = np.minimum(kd, margin * m_eff / period)
+    else:
+        m_inv = np.linalg.inv(m.reshape(-1, m.shape[-2], m.shape[-1]))
+        m_eff = 1.0 / np.max(np.diagonal(m_inv, axis1=1, axis2=2), axis=0)
+        kd_s = np.minimum(kd, margin * m_eff / period)
+        # Symmetric form of period * M^-1 Kd: same eigenvalues, real and cheap to get.
+        root = np.sqrt(kd_s)
+        sym = period * root[None, :, None] * m_inv * root[None, None, :]
+        rho = float(np.max(np.linalg.eigvalsh(sym)))
+        if rho > margin:
+            kd_s = kd_s * (margin / rho)
     capped = kd_s < kd
-    kp_s = np.where(capped, np.minimum(kp, kd_s ** 2 / (2.0 * m)), kp)
+    kp_s = np.where(capped, np.minimum(kp, kd_s ** 2 / (2.0 * m_eff)), kp)
     return kp_s, kd_s
 
 

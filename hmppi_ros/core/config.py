@@ -178,6 +178,8 @@ class SimConfig:
     initial_q: list = param(READY_Q, 'initial arm joint positions', 'rad', length=7)
     initial_base: list = param([0.0, 0.0, 0.0], 'initial base pose x, y, yaw', 'm, m, rad',
                                length=3)
+    arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame; must '
+                            'match the planner and controller arm_mount', 'm', length=3)
     gui: bool = param(False, 'open the PyBullet GUI (needs a display)')
     real_time: bool = param(True, 'pace stepping to the wall clock (node only)')
     sched_fifo: bool = param(True, 'try SCHED_FIFO real-time priority for the sim process')

@@ -1,0 +1,118 @@
+"""Twist -> wheel map of the four-wheel steerable (swerve) base, and its inverse (odometry).
+
+Each wheel is a plain swerve module (no caster offset, methods.md §2): for a base twist
+``(vx, vy, w)`` in the base frame, the velocity of wheel ``i`` at ``h_i = (hx, hy)`` is
+``v_i = (vx - w hy, vy + w hx)``. The wheel steers to ``atan2(v_i)`` and spins at
+``|v_i| / r``; an angle outside ``[-pi/2, pi/2]`` is flipped by pi with the speed negated, so
+no wheel ever turns more than a quarter turn to face a new direction. A wheel whose velocity is
+(nearly) zero keeps its previous steer angle instead of snapping to an arbitrary one.
+
+Pure numpy; the world feeds the steer angles to position control and the speeds to velocity
+control.
+"""
+
+import math
+
+import numpy as np
+
+WHEEL_NAMES = ('fl', 'fr', 'rl', 'rr')
+# Steer-axis positions (x, y) in base_link, m: TidyBot++'s 0.38 x 0.34 m rectangle.
+WHEEL_POSITIONS = np.array([[0.19, 0.17], [0.19, -0.17], [-0.19, 0.17], [-0.19, -0.17]])
+WHEEL_RADIUS = 0.05
+# TidyBot++ real-robot limits vx, vy (m/s), w (rad/s).
+BASE_MAX_VELOCITY = np.array([0.5, 0.5, 1.57])
+HALF_PI = 0.5 * math.pi
+
+
+def clip_twist(twist, limits=BASE_MAX_VELOCITY):
+    """Clip a base twist per component to the base limits.
+
+    :param twist: ``(3,)`` ``vx, vy, w`` in the base frame (m/s, m/s, rad/s)
+    :param limits: ``(3,)`` largest magnitudes
+    :returns: ``(clipped (3,), was_clipped bool)``
+    :raises ValueError: if the twist is not 3 finite numbers
+    """
+    t = np.asarray(twist, dtype=float).reshape(-1)
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise ValueError(f'base twist must be 3 finite numbers (vx, vy, w), got {twist!r}')
+    lim = np.asarray(limits, dtype=float)
+    out = np.clip(t, -lim, lim)
+    return out, bool(np.any(out != t))
+
+
+def wheel_velocities(twist, positions=WHEEL_POSITIONS):
+    """Ground velocity of each wheel's contact point in the base frame.
+
+    :param twist: ``(3,)`` ``vx, vy, w``
+    :param positions: ``(4, 2)`` steer-axis positions, m
+    :returns: ``(4, 2)`` velocities, m/s
+    """
+    vx, vy, w = (float(v) for v in twist)
+    p = np.asarray(positions, dtype=float)
+    return np.stack([vx - w * p[:, 1], vy + w * p[:, 0]], axis=1)
+
+
+def twist_to_wheels(twist, previous_steer=None, positions=WHEEL_POSITIONS,
+                    radius=WHEEL_RADIUS, min_speed=1e-4):
+    """Map a base twist to per-wheel steer angles and wheel speeds.
+
+    :param twist: ``(3,)`` ``vx, vy, w`` in the base frame (not clipped here)
+    :param previous_steer: ``(4,)`` current steer targets, rad, kept by wheels that stand still;
+        None means 0
+    :param positions: ``(4, 2)`` steer-axis positions, m
+    :param radius: wheel radius, m
+    :param min_speed: contact speed below which a wheel keeps its steer angle, m/s
+    :returns: ``(steer (4,) rad in [-pi/2, pi/2], speed (4,) rad/s)``
+    """
+    v = wheel_velocities(twist, positions)
+    mag = np.hypot(v[:, 0], v[:, 1])
+    steer = np.arctan2(v[:, 1], v[:, 0])
+    speed = mag / radius
+    # Facing backwards and spinning backwards is the same wheel motion, a smaller steer.
+    high = steer > HALF_PI
+    low = steer < -HALF_PI
+    steer = np.where(high, steer - math.pi, np.where(low, steer + math.pi, steer))
+    speed = np.where(high | low, -speed, speed)
+    still = mag < min_speed
+    if np.any(still):
+        prev = np.zeros(len(v)) if previous_steer is None else np.asarray(previous_steer, float)
+        steer = np.where(still, prev, steer)
+        speed = np.where(still, 0.0, speed)
+    return steer, speed
+
+
+def alignment_scale(steer, steer_target):
+    """Scale for the wheel speeds while wheels are still turning to their targets.
+
+    ``cos`` of the steer error, floored at 0: a wheel 90 degrees off would only push the base
+    sideways, so it waits until it faces the right way (standard swerve practice).
+
+    :param steer: ``(4,)`` measured steer angles, rad
+    :param steer_target: ``(4,)`` commanded steer angles, rad
+    :returns: ``(4,)`` factors in [0, 1]
+    """
+    return np.maximum(np.cos(np.asarray(steer) - np.asarray(steer_target)), 0.0)
+
+
+def wheels_to_twist(steer, speed, positions=WHEEL_POSITIONS, radius=WHEEL_RADIUS):
+    """Least-squares base twist from wheel steer angles and speeds (odometry).
+
+    :param steer: ``(4,)`` steer angles, rad
+    :param speed: ``(4,)`` wheel speeds, rad/s
+    :param positions: ``(4, 2)`` steer-axis positions, m
+    :param radius: wheel radius, m
+    :returns: ``(3,)`` ``vx, vy, w`` in the base frame
+    """
+    steer = np.asarray(steer, dtype=float)
+    s = np.asarray(speed, dtype=float) * radius
+    p = np.asarray(positions, dtype=float)
+    n = len(steer)
+    a = np.zeros((2 * n, 3))
+    a[0::2, 0] = 1.0
+    a[0::2, 2] = -p[:, 1]
+    a[1::2, 1] = 1.0
+    a[1::2, 2] = p[:, 0]
+    b = np.empty(2 * n)
+    b[0::2] = s * np.cos(steer)
+    b[1::2] = s * np.sin(steer)
+    return np.linalg.lstsq(a, b, rcond=None)[0]

@@ -1,0 +1,586 @@
+"""The PyBullet world: a torque-controlled Franka Panda, fixed or on a four-wheel swerve base.
+
+One interface for both robots (docs/ARCHITECTURE.md, "Simulation")::
+
+    world = World(cfg)                        # DIRECT unless cfg.gui and a display exists
+    world.step(tau (7,), base_twist (3,)|None)
+    world.state() -> RobotState; world.ee_pose() -> (pos (3,), quat_xyzw (4,))
+
+Torque control as DESIGN §4 asks: the default joint motors are disabled once (VELOCITY_CONTROL
+with zero force), TORQUE_CONTROL is applied every step (it lasts one step), torques are clipped
+to the Franka limits here because PyBullet enforces none, and the fingers are welded open
+(fixed joints at 0.04 m, :mod:`~hmppi_ros.sim.assets`), which is exactly the fingers-held case
+the 9-DoF dynamics model computes.
+
+Frames: on the fixed base ``panda_link0`` is the world origin. On the mobile robot ``base_link``
+lies on the ground at the base centre, starting at ``initial_base`` (origin, facing +x), and
+``panda_link0`` sits at ``arm_mount`` in it, so the hand pose is eq. 7's
+``T_base^w T_mount FK(q)`` (core ``PandaKinematics(arm_mount=...)``).
+
+PyBullet reports a free base by its centre-of-mass frame; :meth:`World.base_pose` converts to
+the ``base_link`` frame, which is what ``state().base`` and odometry use.
+"""
+
+import logging
+import math
+import os
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+
+from . import wheels as wh
+from .assets import mobile_urdf_text, panda_urdf_text, write_temp_urdf
+from .dynamics import ARM_JOINTS, HAND_LINK, PyBulletDynamics
+from .wrench import WrenchSchedule
+from ..core.config import SimConfig, TAU_MAX
+from ..core.types import RobotState
+
+log = logging.getLogger(__name__)
+
+STEER_JOINTS = tuple(f'steer_{n}_joint' for n in wh.WHEEL_NAMES)
+WHEEL_JOINTS = tuple(f'wheel_{n}_joint' for n in wh.WHEEL_NAMES)
+# Base drive settings that track the commanded twist (DESIGN §6): a soft steer servo and a wheel
+# velocity motor far stronger than the friction limit, so traction, not the motor, limits.
+STEER_GAIN = 0.5
+STEER_FORCE = 50.0
+WHEEL_FORCE = 20.0
+# Rubber on floor. Rolling and spinning friction stay 0: each would add a constraint row per
+# wheel to every step, and the steer servos already hold the wheels' heading.
+WHEEL_FRICTION = 1.0
+GROUND_FRICTION = 1.0
+# Sequential-impulse iterations. The arm has no constraint rows (torque control, welded
+# fingers); only the wheel contacts and servos use the solver, and 10 iterations track the
+# base commands as well as PyBullet's 50 while cutting the mobile step by about a quarter.
+SOLVER_ITERATIONS = 10
+STEER_INERTIA = [5e-4, 5e-4, 5e-4]
+
+# Steer error below which a wheel counts as facing its target, rad (cos = 0.99995).
+ALIGNED_TOLERANCE = 0.01
+
+_TAU_LIST = [float(v) for v in TAU_MAX]
+
+
+def display_available():
+    """Return True when an X11 or Wayland display is set (the PyBullet GUI needs one)."""
+    return bool(os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY'))
+
+
+def _yaw_quat(yaw):
+    return [0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)]
+
+
+class World:
+    """A Panda under torque control in PyBullet, fixed or mobile.
+
+    :param cfg: :class:`~hmppi_ros.core.config.SimConfig`; default config if None
+    """
+
+    def __init__(self, cfg=None):
+        self.cfg = cfg if cfg is not None else SimConfig()
+        cfg = self.cfg
+        self.mobile = cfg.robot == 'mobile'
+        # Copies: reset() restores what the world was built with, whatever cfg becomes.
+        self._q0 = [float(v) for v in cfg.initial_q]
+        self._base0 = [float(v) for v in cfg.initial_base]
+        self.dt = 1.0 / float(cfg.physics_rate)
+        self.gui = bool(cfg.gui) and display_available()
+        if cfg.gui and not self.gui:
+            log.warning('gui requested but no display is set: running headless (DIRECT)')
+        self._cid = pb.connect(pb.GUI if self.gui else pb.DIRECT)
+        cid = self._cid
+        if self.gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=cid)
+        pb.setTimeStep(self.dt, physicsClientId=cid)
+        pb.setPhysicsEngineParameter(numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
+                                     physicsClientId=cid)
+        pb.setGravity(0.0, 0.0, -float(cfg.gravity), physicsClientId=cid)
+        self._plane = pb.loadURDF(os.path.join(pybullet_data.getDataPath(), 'plane.urdf'),
+                                  physicsClientId=cid)
+        pb.changeDynamics(self._plane, -1, lateralFriction=GROUND_FRICTION, physicsClientId=cid)
+        self.body = self._load_robot()
+        self._index_joints()
+        self._set_damping()
+        if self.mobile:
+            for j in self._wheel:
+                pb.changeDynamics(self.body, j, lateralFriction=WHEEL_FRICTION,
+                                  rollingFriction=0.0, spinningFriction=0.0,
+                                  physicsClientId=cid)
+            # The steer forks have no collision shape, so PyBullet gives them zero inertia;
+            # use the URDF's small tensor instead.
+            for j in self._steer:
+                pb.changeDynamics(self.body, j, localInertiaDiagonal=STEER_INERTIA,
+                                  physicsClientId=cid)
+            info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)
+            self._base_inertial = (np.asarray(info[3]), info[4])
+        self._put_initial_state()
+        self.wrenches = WrenchSchedule(self.dt, self.link_names)
+        self._dynamics = None
+        self._reset_counters()
+
+    # ---------------------------------------------------------------------------------------
+    # Loading.
+
+    def _load_robot(self):
+        if self.mobile:
+            text = mobile_urdf_text(self.cfg.arm_mount)
+        else:
+            text = panda_urdf_text()
+        path = write_temp_urdf(text, prefix=f'hmppi_{self.cfg.robot}_')
+        try:
+            # Default flags: PyBullet recomputes the inertias from the collision meshes
+            # (never URDF_USE_INERTIA_FROM_FILE, DESIGN §4), as the dynamics model does.
+            return pb.loadURDF(path, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                               useFixedBase=not self.mobile, physicsClientId=self._cid)
+        finally:
+            os.remove(path)  # PyBullet reads the file and its meshes at load time
+
+    def _index_joints(self):
+        cid = self._cid
+        joints = {}
+        names = [pb.getBodyInfo(self.body, physicsClientId=cid)[0].decode()]
+        self._link_index = {names[0]: -1}
+        for j in range(pb.getNumJoints(self.body, physicsClientId=cid)):
+            info = pb.getJointInfo(self.body, j, physicsClientId=cid)
+            joints[info[1].decode()] = j
+            link = info[12].decode()
+            names.append(link)
+            self._link_index[link] = j
+        self._link_names = names
+        self._joint_index = joints
+        self._arm = [joints[n] for n in ARM_JOINTS]
+        self._hand = self._link_index[HAND_LINK]
+        if self.mobile:
+            self._steer = [joints[n] for n in STEER_JOINTS]
+            self._wheel = [joints[n] for n in WHEEL_JOINTS]
+
+    def _set_damping(self):
+        """Apply the configured damping; PyBullet's own default (0.04) would slow motion ~7 %/s."""
+        cid = self._cid
+        ld = float(self.cfg.link_damping)
+        for link in range(-1, pb.getNumJoints(self.body, physicsClientId=cid)):
+            pb.changeDynamics(self.body, link, linearDamping=ld, angularDamping=ld,
+                              physicsClientId=cid)
+        for j in self._arm:
+            pb.changeDynamics(self.body, j, jointDamping=float(self.cfg.joint_damping),
+                              physicsClientId=cid)
+
+    def _put_initial_state(self):
+        cid = self._cid
+        for j, v in zip(self._arm, self._q0):
+            pb.resetJointState(self.body, j, v, 0.0, physicsClientId=cid)
+        if self.mobile:
+            self.set_base_pose(*self._base0)
+            for j in self._steer + self._wheel:
+                pb.resetJointState(self.body, j, 0.0, 0.0, physicsClientId=cid)
+        self._init_motors()
+
+    def _init_motors(self):
+        cid = self._cid
+        body = self.body
+        # Disable the default velocity motors once, else they fight every torque command.
+        pb.setJointMotorControlArray(body, self._arm, pb.VELOCITY_CONTROL, forces=[0.0] * 7,
+                                     physicsClientId=cid)
+        if self.mobile:
+            self._twist = np.zeros(3)
+            self._twist_in = None
+            self._steer_target = np.zeros(4)
+            self._wheel_speed = np.zeros(4)
+            self._aligned = True
+            self._send_steer()
+            self._send_wheels(np.zeros(4))
+
+    def _reset_counters(self):
+        self._steps = 0
+        self._applied = [0.0] * 7
+        self.clip_count = 0
+        self.clip_counts = np.zeros(7, dtype=int)
+        self.twist_clip_count = 0
+
+    # ---------------------------------------------------------------------------------------
+    # Properties.
+
+    @property
+    def time(self):
+        """Simulation time, s (whole steps times dt)."""
+        return self._steps * self.dt
+
+    @property
+    def steps(self):
+        """Number of physics steps taken since load or reset."""
+        return self._steps
+
+    @property
+    def applied_torque(self):
+        """Torques applied on the last step, after clipping, ``(7,)`` N*m."""
+        return np.array(self._applied)
+
+    @property
+    def link_names(self):
+        """Names of every link of the robot, the base link first."""
+        return list(self._link_names)
+
+    @property
+    def joint_names(self):
+        """The arm joint names ``panda_joint1..7``."""
+        return list(ARM_JOINTS)
+
+    @property
+    def client_id(self):
+        """PyBullet physics client id of this world (for debugging tools)."""
+        return self._cid
+
+    # ---------------------------------------------------------------------------------------
+    # Stepping.
+
+    def step(self, tau, base_twist=None):
+        """Advance one physics step of ``dt`` under joint torques.
+
+        :param tau: ``(7,)`` arm joint torques, N*m; clipped to the Franka limits
+        :param base_twist: ``(3,)`` ``vx, vy, w`` in the base frame (mobile only), clipped to
+            0.5 m/s, 0.5 m/s, 1.57 rad/s; None keeps the last commanded twist (ignored on a
+            fixed base)
+        :raises ValueError: if ``tau`` is not 7 finite numbers (nothing is applied then)
+        """
+        # Plain floats: at 1 kHz the numpy call overhead would cost more than the checks.
+        if isinstance(tau, np.ndarray):
+            t = tau.tolist() if tau.ndim == 1 else None
+        else:
+            try:
+                t = [float(v) for v in tau]
+            except (TypeError, ValueError):
+                t = None
+        if t is None or len(t) != 7:
+            raise ValueError(f'tau must be 7 finite torques, got {tau!r}')
+        clipped = False
+        for i, lim in enumerate(_TAU_LIST):
+            v = t[i]
+            if not -lim <= v <= lim:  # also catches NaN
+                if not math.isfinite(v):
+                    raise ValueError(f'tau must be 7 finite torques, got {tau!r}')
+                t[i] = lim if v > 0 else -lim
+                self.clip_counts[i] += 1
+                clipped = True
+        self.clip_count += clipped
+        self._applied = t
+        cid = self._cid
+        pb.setJointMotorControlArray(self.body, self._arm, pb.TORQUE_CONTROL, forces=t,
+                                     physicsClientId=cid)
+        if self.mobile:
+            if base_twist is not None:
+                key = tuple(base_twist.tolist() if isinstance(base_twist, np.ndarray)
+                            else base_twist)
+                if key != self._twist_in:
+                    self.set_base_twist(key)
+                    self._twist_in = key
+            if not self._aligned:
+                self._align_wheels()
+        if self.wrenches:
+            self._apply_wrenches()
+        pb.stepSimulation(physicsClientId=cid)
+        self._steps += 1
+
+    def set_base_twist(self, twist):
+        """Command the base twist held by the wheel servos until the next command.
+
+        :param twist: ``(3,)`` ``vx, vy, w`` in the base frame; clipped to the base limits
+        :raises ValueError: if the twist is not 3 finite numbers
+        """
+        if not self.mobile:
+            return
+        twist, was_clipped = wh.clip_twist(twist)
+        self.twist_clip_count += was_clipped
+        self._twist_in = None
+        if np.array_equal(twist, self._twist):
+            return
+        self._twist = twist
+        steer, speed = wh.twist_to_wheels(twist, self._steer_target)
+        if not np.array_equal(steer, self._steer_target):
+            self._steer_target = steer
+            self._send_steer()
+        self._wheel_speed = speed
+        self._aligned = False
+
+    def _send_steer(self):
+        pb.setJointMotorControlArray(self.body, self._steer, pb.POSITION_CONTROL,
+                                     targetPositions=self._steer_target.tolist(),
+                                     positionGains=[STEER_GAIN] * 4, forces=[STEER_FORCE] * 4,
+                                     physicsClientId=self._cid)
+
+    def _send_wheels(self, speed):
+        pb.setJointMotorControlArray(self.body, self._wheel, pb.VELOCITY_CONTROL,
+                                     targetVelocities=speed.tolist(), forces=[WHEEL_FORCE] * 4,
+                                     physicsClientId=self._cid)
+
+    def _align_wheels(self):
+        """Scale the wheel speeds by the steer alignment until every wheel faces its target.
+
+        Motor targets persist in PyBullet, so once aligned nothing is re-sent (and no steer
+        state is read) until the next twist change.
+        """
+        states = pb.getJointStates(self.body, self._steer, physicsClientId=self._cid)
+        steer = np.array([s[0] for s in states])
+        if np.abs(steer - self._steer_target).max() < ALIGNED_TOLERANCE:
+            self._aligned = True
+            self._send_wheels(self._wheel_speed)
+        else:
+            self._send_wheels(self._wheel_speed * wh.alignment_scale(steer, self._steer_target))
+
+    # ---------------------------------------------------------------------------------------
+    # Wrenches.
+
+    def push(self, link, force, torque=(0.0, 0.0, 0.0), duration=0.0):
+        """Apply a wrench from the next step on (Gazebo ApplyLinkWrench semantics).
+
+        :param link: link name (see :attr:`link_names`)
+        :param force: ``(3,)`` world-frame force at the link frame origin, N
+        :param torque: ``(3,)`` world-frame torque, N*m
+        :param duration: s; ``< 0`` continuous until :meth:`clear_wrenches`, ``0`` nothing,
+            shorter than a step one step
+        :returns: number of steps it acts (``-1`` continuous)
+        :raises ValueError: unknown link (the message names the valid ones) or bad values
+        """
+        return self.wrenches.push(link, force, torque, duration, step=self._steps)
+
+    def set_wrench(self, link, force, torque=(0.0, 0.0, 0.0)):
+        """Hold a persistent wrench on a link until a zero one is set.
+
+        :param link: link name
+        :param force: ``(3,)`` world-frame force, N
+        :param torque: ``(3,)`` world-frame torque, N*m
+        """
+        self.wrenches.set_wrench(link, force, torque)
+
+    def clear_wrenches(self):
+        """Remove every scheduled and persistent wrench."""
+        self.wrenches.clear()
+
+    def _apply_wrenches(self):
+        cid = self._cid
+        for link, (force, torque) in self.wrenches.active(self._steps).items():
+            idx = self._link_index[link]
+            if idx == -1:
+                pos = self.base_pose()[0] if self.mobile else np.zeros(3)
+            else:
+                pos = pb.getLinkState(self.body, idx, computeForwardKinematics=True,
+                                      physicsClientId=cid)[4]
+            pb.applyExternalForce(self.body, idx, force.tolist(), list(pos), pb.WORLD_FRAME,
+                                  physicsClientId=cid)
+            if torque.any():
+                pb.applyExternalTorque(self.body, idx, torque.tolist(), pb.WORLD_FRAME,
+                                       physicsClientId=cid)
+
+    # ---------------------------------------------------------------------------------------
+    # Read-out.
+
+    def joint_state(self):
+        """Arm joint positions and velocities.
+
+        :returns: ``(q (7,), qd (7,))``
+        """
+        states = pb.getJointStates(self.body, self._arm, physicsClientId=self._cid)
+        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+
+    def state(self):
+        """Return the measured :class:`~hmppi_ros.core.types.RobotState` (time = sim time)."""
+        q, qd = self.joint_state()
+        if not self.mobile:
+            return RobotState(q=q, qd=qd, time=self.time)
+        base, base_vel = self.base_state()
+        return RobotState(q=q, qd=qd, base=base, base_vel=base_vel, time=self.time)
+
+    def base_pose(self):
+        """The ``base_link`` frame in the world (mobile only).
+
+        :returns: ``(pos (3,), quat_xyzw (4,))``
+        """
+        com, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
+        if not self.mobile:
+            return np.asarray(com), np.asarray(orn)
+        ipos, iorn = self._base_inertial
+        # PyBullet tracks the centre-of-mass frame: link = com * inverse(inertial offset).
+        inv_pos, inv_orn = pb.invertTransform(ipos.tolist(), iorn)
+        pos, quat = pb.multiplyTransforms(com, orn, inv_pos, inv_orn)
+        return np.asarray(pos), np.asarray(quat)
+
+    def base_state(self):
+        """Planar base pose in the world and twist in the base frame (mobile only).
+
+        :returns: ``(base (3,) x, y, yaw; base_vel (3,) vx, vy, w)``
+        """
+        cid = self._cid
+        com, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
+        rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        pos = np.asarray(com) - rot @ self._base_inertial[0]
+        lin, ang = pb.getBaseVelocity(self.body, physicsClientId=cid)
+        ang = np.asarray(ang)
+        v_link = np.asarray(lin) + np.cross(ang, pos - np.asarray(com))
+        v_b = rot.T @ v_link
+        w_b = rot.T @ ang
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        return np.array([pos[0], pos[1], yaw]), np.array([v_b[0], v_b[1], w_b[2]])
+
+    def base_twist_world(self):
+        """Velocity of the ``base_link`` origin and angular velocity, world frame (mobile).
+
+        :returns: ``(linear (3,), angular (3,))``
+        """
+        cid = self._cid
+        com, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
+        pos = self.base_pose()[0]
+        lin, ang = pb.getBaseVelocity(self.body, physicsClientId=cid)
+        return np.asarray(lin) + np.cross(ang, pos - np.asarray(com)), np.asarray(ang)
+
+    def wheel_state(self):
+        """Measured steer angles and wheel speeds (mobile only).
+
+        :returns: ``(steer (4,) rad, speed (4,) rad/s)``, order fl, fr, rl, rr
+        """
+        cid = self._cid
+        steer = pb.getJointStates(self.body, self._steer, physicsClientId=cid)
+        wheel = pb.getJointStates(self.body, self._wheel, physicsClientId=cid)
+        return np.array([s[0] for s in steer]), np.array([s[1] for s in wheel])
+
+    @property
+    def wheel_targets(self):
+        """Commanded steer angles and (unscaled) wheel speeds, ``((4,), (4,))`` (mobile)."""
+        return self._steer_target.copy(), self._wheel_speed.copy()
+
+    def ee_pose(self):
+        """The ``panda_hand`` frame in the world.
+
+        :returns: ``(pos (3,), quat_xyzw (4,))``
+        """
+        st = pb.getLinkState(self.body, self._hand, computeForwardKinematics=True,
+                             physicsClientId=self._cid)
+        return np.asarray(st[4]), np.asarray(st[5])
+
+    def link_pose(self, link):
+        """The URDF frame of any link in the world.
+
+        :param link: link name
+        :returns: ``(pos (3,), quat_xyzw (4,))``
+        """
+        self.wrenches.check_link(link)
+        idx = self._link_index[link]
+        if idx == -1:
+            return self.base_pose()
+        st = pb.getLinkState(self.body, idx, computeForwardKinematics=True,
+                             physicsClientId=self._cid)
+        return np.asarray(st[4]), np.asarray(st[5])
+
+    # ---------------------------------------------------------------------------------------
+    # Model, reset, pose edits.
+
+    def dynamics_model(self):
+        """The simulator's arm model for computed torque (created once, closed with the world).
+
+        :returns: :class:`~hmppi_ros.sim.dynamics.PyBulletDynamics`
+        """
+        if self._dynamics is None:
+            self._dynamics = PyBulletDynamics(gravity=self.cfg.gravity)
+        return self._dynamics
+
+    def hold_torque(self, damping=None):
+        """Torque that holds the arm where it is: ``C qd + g - damping * qd``.
+
+        :param damping: joint damping, N*m*s/rad; default ``cfg.hold_damping``
+        :returns: ``(7,)`` N*m (not clipped; :meth:`step` clips)
+        """
+        d = self.cfg.hold_damping if damping is None else float(damping)
+        q, qd = self.joint_state()
+        return self.dynamics_model().bias(q, qd) - d * qd
+
+    def set_base_pose(self, x, y, yaw):
+        """Teleport the base (mobile only): ``base_link`` at ``(x, y, 0)`` with heading ``yaw``.
+
+        :param x: m
+        :param y: m
+        :param yaw: rad
+        """
+        if not self.mobile:
+            raise RuntimeError('set_base_pose needs the mobile robot')
+        ipos, iorn = self._base_inertial
+        com, orn = pb.multiplyTransforms([x, y, 0.0], _yaw_quat(yaw), ipos.tolist(), iorn)
+        pb.resetBasePositionAndOrientation(self.body, com, orn, physicsClientId=self._cid)
+        pb.resetBaseVelocity(self.body, [0.0] * 3, [0.0] * 3, physicsClientId=self._cid)
+
+    def reset(self):
+        """Restore the initial state: joints, base, velocities, motors; wrenches cleared.
+
+        The state is re-set joint by joint rather than with ``restoreState``, which refuses to
+        run once any other body (a goal marker, an obstacle) has been added to the world.
+        """
+        self._put_initial_state()
+        self.wrenches.clear()
+        self._reset_counters()
+
+    # ---------------------------------------------------------------------------------------
+    # Pictures.
+
+    def render(self, width=640, height=480, target=None, distance=None, yaw=45.0, pitch=-25.0,
+               fov=60.0):
+        """Render the scene with the TinyRenderer (CPU, no display needed).
+
+        :param width: image width, px
+        :param height: image height, px
+        :param target: ``(3,)`` point the camera looks at, world; default in front of the arm
+        :param distance: camera distance from the target, m
+        :param yaw: camera yaw about world z, deg
+        :param pitch: camera pitch, deg (negative looks down)
+        :param fov: vertical field of view, deg
+        :returns: ``(height, width, 3)`` uint8 RGB
+        """
+        if target is None:
+            if self.mobile:
+                base = self.base_state()[0]
+                c, s = math.cos(base[2]), math.sin(base[2])
+                target = [base[0] + 0.25 * c, base[1] + 0.25 * s, 0.45]
+            else:
+                target = [0.3, 0.0, 0.35]
+        if distance is None:
+            distance = 2.2 if self.mobile else 1.6
+        view = pb.computeViewMatrixFromYawPitchRoll(list(map(float, target)), float(distance),
+                                                    float(yaw), float(pitch), 0.0, 2)
+        proj = pb.computeProjectionMatrixFOV(float(fov), width / height, 0.02, 20.0)
+        img = pb.getCameraImage(int(width), int(height), view, proj,
+                                renderer=pb.ER_TINY_RENDERER, lightDirection=[1.0, 1.0, 2.0],
+                                shadow=1, physicsClientId=self._cid)
+        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
+        return rgba[:, :, :3].copy()
+
+    def render_png(self, path, width=640, height=480, **camera):
+        """Render a snapshot to a PNG file (headless).
+
+        :param path: output file path
+        :param width: image width, px
+        :param height: image height, px
+        :param camera: ``target``, ``distance``, ``yaw``, ``pitch``, ``fov`` of :meth:`render`
+        :returns: the ``(height, width, 3)`` uint8 image written
+        """
+        from PIL import Image
+        rgb = self.render(width, height, **camera)
+        Image.fromarray(rgb, 'RGB').save(str(path))
+        return rgb
+
+    # ---------------------------------------------------------------------------------------
+
+    def close(self):
+        """Disconnect the physics client and the dynamics model (idempotent)."""
+        if self._dynamics is not None:
+            self._dynamics.close()
+            self._dynamics = None
+        if self._cid is not None:
+            try:
+                pb.disconnect(physicsClientId=self._cid)
+            except pb.error:
+                pass
+            self._cid = None
+
+    def __enter__(self):
+        """Use as a context manager that closes the world."""
+        return self
+
+    def __exit__(self, *exc):
+        """Close the world."""
+        self.close()

@@ -1,0 +1,172 @@
+"""Mobile world: eq. 7 frames, the swerve base following twists, base read-out, arm hold."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from hmppi_ros.core.computed_torque import stable_gains
+from hmppi_ros.core.config import READY_Q, SimConfig
+from hmppi_ros.core.robot import PandaKinematics, quat_to_matrix, rotation_angle
+from hmppi_ros.sim import wheels as wh
+from hmppi_ros.sim.world import World
+
+MOUNT = (0.0, 0.0, 0.34)
+
+
+@pytest.fixture(scope='module')
+def world():
+    w = World(SimConfig(robot='mobile', arm_mount=list(MOUNT)))
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope='module')
+def kin():
+    return PandaKinematics(arm_mount=MOUNT, dtype=torch.float64)
+
+
+class ArmHold:
+    """Gravity/Coriolis compensation plus PD to the ready pose, gains stable at 1 kHz."""
+
+    def __init__(self, w):
+        self.w = w
+        self.model = w.dynamics_model()
+        self.q0 = np.array(READY_Q)
+        m_diag = np.diag(self.model.mass_matrix(self.q0))
+        self.kp, self.kd = stable_gains([100.0] * 4 + [75.0, 40.0, 30.0],
+                                        [20.0] * 4 + [7.5, 5.0, 3.0], m_diag, w.dt, 0.3)
+
+    def __call__(self):
+        q, qd = self.w.joint_state()
+        return self.model.bias(q, qd) + self.kp * (self.q0 - q) - self.kd * qd
+
+
+def drive(w, twist, seconds, hold):
+    for _ in range(int(round(seconds / w.dt))):
+        w.step(hold(), twist)
+
+
+def assert_hand_matches_fk(w, kin, tol=1e-3):
+    s = w.state()
+    p, r = kin.forward(torch.tensor(s.q[None]), torch.tensor(s.base[None]))
+    pos, quat = w.ee_pose()
+    err = np.linalg.norm(pos - p[0].numpy())
+    assert err < tol
+    assert rotation_angle(quat_to_matrix(quat), r[0].numpy()) < 1e-3
+    return err
+
+
+def test_frames_at_start(world, kin):
+    world.reset()
+    s = world.state()
+    np.testing.assert_allclose(s.base, 0.0, atol=1e-12)
+    np.testing.assert_allclose(s.base_vel, 0.0, atol=1e-12)
+    pos, quat = world.base_pose()
+    np.testing.assert_allclose(pos, 0.0, atol=1e-9)  # base_link on the ground at the centre
+    np.testing.assert_allclose(quat, (0, 0, 0, 1), atol=1e-9)
+    arm_base = world.link_pose('panda_link0')[0]
+    np.testing.assert_allclose(arm_base, MOUNT, atol=1e-9)
+    assert_hand_matches_fk(world, kin, tol=1e-6)
+
+
+def test_straight_drive(world, kin):
+    """Vx = 0.3 m/s for 2 s: 0.6 m +- 5 cm along x, heading change < 2 degrees."""
+    world.reset()
+    hold = ArmHold(world)
+    drive(world, (0.3, 0.0, 0.0), 2.0, hold)
+    s = world.state()
+    print(f'vx 0.3 m/s for 2 s: base {s.base}, twist read-out {s.base_vel}')
+    assert s.base[0] == pytest.approx(0.6, abs=0.05)
+    assert abs(s.base[1]) < 0.02
+    assert abs(s.base[2]) < math.radians(2.0)
+    np.testing.assert_allclose(s.base_vel, (0.3, 0.0, 0.0), atol=0.01)
+    steer, speed = world.wheel_state()
+    np.testing.assert_allclose(steer, 0.0, atol=0.01)
+    np.testing.assert_allclose(speed, 0.3 / wh.WHEEL_RADIUS, rtol=0.02)
+    err = assert_hand_matches_fk(world, kin)
+    print(f'hand vs eq. 7 FK after driving: {err:.1e} m')
+
+
+def test_sideways_drive_is_holonomic(world):
+    world.reset()
+    hold = ArmHold(world)
+    drive(world, (0.0, 0.3, 0.0), 2.0, hold)
+    s = world.state()
+    print(f'vy 0.3 m/s for 2 s: base {s.base}')
+    # Heading stays: the base slides sideways (the wheels first re-steer by 90 degrees).
+    assert s.base[1] == pytest.approx(0.6, abs=0.05)
+    assert abs(s.base[0]) < 0.05
+    assert abs(s.base[2]) < math.radians(3.0)
+    np.testing.assert_allclose(s.base_vel, (0.0, 0.3, 0.0), atol=0.01)
+    steer, _ = world.wheel_state()
+    np.testing.assert_allclose(steer, math.pi / 2, atol=0.01)
+
+
+def test_turn_in_place(world, kin):
+    """W = 0.5 rad/s for 2 s turns the base 1 rad +- 0.1; steer angles match the map."""
+    world.reset()
+    hold = ArmHold(world)
+    drive(world, (0.0, 0.0, 0.5), 2.0, hold)
+    s = world.state()
+    print(f'w 0.5 rad/s for 2 s: base {s.base}')
+    assert s.base[2] == pytest.approx(1.0, abs=0.1)
+    assert np.hypot(s.base[0], s.base[1]) < 0.02
+    steer, speed = world.wheel_state()
+    steer_map, speed_map = wh.twist_to_wheels((0.0, 0.0, 0.5))
+    np.testing.assert_allclose(world.wheel_targets[0], steer_map)
+    np.testing.assert_allclose(steer, steer_map, atol=0.01)
+    np.testing.assert_allclose(speed, speed_map, rtol=0.03)
+    assert_hand_matches_fk(world, kin)
+
+
+def test_combined_twist_and_read_out(world, kin):
+    world.reset()
+    hold = ArmHold(world)
+    twist = np.array([0.3, 0.2, 0.5])
+    drive(world, twist, 1.5, hold)
+    s = world.state()
+    np.testing.assert_allclose(s.base_vel, twist, atol=0.01)
+    steer, speed = world.wheel_state()
+    steer_map, speed_map = wh.twist_to_wheels(twist)
+    np.testing.assert_allclose(steer, steer_map, atol=0.01)
+    np.testing.assert_allclose(speed, speed_map, rtol=0.03)
+    # Odometry from the measured wheels agrees with the body read-out.
+    np.testing.assert_allclose(wh.wheels_to_twist(steer, speed), twist, atol=0.01)
+    assert_hand_matches_fk(world, kin)
+    # Limits: an over-fast command is clipped to 0.5 m/s.
+    drive(world, (2.0, 0.0, 0.0), 1.0, hold)
+    assert world.state().base_vel[0] == pytest.approx(0.5, abs=0.02)
+    assert world.twist_clip_count >= 1
+    # Stop: the base comes to rest.
+    drive(world, (0.0, 0.0, 0.0), 0.5, hold)
+    np.testing.assert_allclose(world.state().base_vel, 0.0, atol=0.005)
+
+
+def test_gravity_compensation_holds_arm_on_base(world):
+    world.reset()
+    model = world.dynamics_model()
+    p0 = world.ee_pose()[0]
+    for _ in range(2000):
+        q, qd = world.joint_state()
+        world.step(model.bias(q, qd))
+    drift = np.linalg.norm(world.ee_pose()[0] - p0)
+    print(f'mobile gravity hold: hand drift after 2 s = {drift:.2e} m')
+    assert drift < 1e-3
+
+
+def test_initial_base_pose_from_config(kin):
+    w = World(SimConfig(robot='mobile', initial_base=[1.0, -0.5, 0.7], arm_mount=list(MOUNT)))
+    try:
+        np.testing.assert_allclose(w.state().base, (1.0, -0.5, 0.7), atol=1e-9)
+        assert_hand_matches_fk(w, kin, tol=1e-6)
+        # A push on the base link itself is accepted (the base is the root link).
+        w.push('base_link', (0.0, 0.0, -100.0), duration=0.01)
+        for _ in range(20):
+            w.step(w.hold_torque())
+        assert abs(w.base_pose()[0][2]) < 1e-3
+        w.reset()
+        np.testing.assert_allclose(w.state().base, (1.0, -0.5, 0.7), atol=1e-9)
+    finally:
+        w.close()
