@@ -13,6 +13,7 @@ import torch
 from hmppi_ros.core.config import (config_path, load_config, PlannerConfig, Q_MAX, Q_MIN,
                                    READY_Q)
 from hmppi_ros.core.robot import matrix_to_quat, PandaKinematics
+from hmppi_ros.core.sampling import halton_gaussian, interpolation_matrix, KnotNoise
 from hmppi_ros.core.storm import StormPlanner
 from hmppi_ros.core.types import RobotState
 
@@ -47,6 +48,40 @@ def seeded_goals(n, seed=0):
         if 0.3 <= np.linalg.norm(p - p0) <= 0.5 and p[2] > 0.15:
             goals.append((p, matrix_to_quat(r)))
     return goals
+
+
+def test_interpolation_matrix_passes_knots_with_unit_variance():
+    w = interpolation_matrix(5, 20)
+    assert w.shape == (5, 20)
+    # Knots at steps 0 and 19 are reproduced exactly; every step has unit variance.
+    np.testing.assert_allclose(w[:, 0], [1, 0, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(w[:, -1], [0, 0, 0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose((w * w).sum(0), 1.0)
+    # Neighbouring steps are strongly correlated: the noise is smooth, not white.
+    corr = (w[:, :-1] * w[:, 1:]).sum(0)
+    assert corr.min() > 0.8
+
+
+def test_halton_noise_is_deterministic_and_gaussian():
+    z = halton_gaussian(4096, 6, seed=3)
+    np.testing.assert_array_equal(z, halton_gaussian(4096, 6, seed=3))
+    assert np.abs(z.mean(0)).max() < 0.02
+    assert np.abs(z.std(0) - 1.0).max() < 0.03
+    assert np.isfinite(z).all()
+
+
+def test_knot_noise_library_scales_and_banks():
+    lib = KnotNoise(300, 20, 7, 5, seed=0, banks=2, scales=(1.0, 0.1), dtype=torch.float64)
+    a = lib.next()
+    assert a.shape == (7, 300, 20) and a.is_contiguous()
+    coarse, fine = float(a[:, :150].std()), float(a[:, 150:].std())
+    assert coarse == pytest.approx(1.0, abs=0.1)
+    assert fine == pytest.approx(0.1 * coarse, rel=0.2)
+    b = lib.next()
+    assert not torch.equal(a, b)
+    assert torch.equal(lib.next(), a)
+    lib.reset()
+    assert torch.equal(lib.next(), a)
 
 
 def test_set_goal_validation(planner):
