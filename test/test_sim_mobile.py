@@ -170,3 +170,12 @@ def test_initial_base_pose_from_config(kin):
         np.testing.assert_allclose(w.state().base, (1.0, -0.5, 0.7), atol=1e-9)
     finally:
         w.close()
+
+
+def test_realtime_capacity_is_reported():
+    """The per-step loop's speed, printed only (timing on a shared 2-core machine is noisy)."""
+    from hmppi_ros.sim.bench import realtime_factor
+    r = realtime_factor('mobile', seconds=0.5, repeats=1)
+    print(f"mobile world, gravity comp each step: {r['best']:.1f}x real time (wall), "
+          f"{r['cpu_best']:.1f}x per CPU second")
+    assert r['steps'] == 500 and r['clip_count'] == 0

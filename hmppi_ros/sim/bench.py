@@ -5,7 +5,9 @@ simulator's model (gravity and Coriolis compensation plus a little joint damping
 on the mobile robot the base follows a twist that changes every second, so the wheels re-steer.
 
 Run ``python -m hmppi_ros.sim.bench`` for both robots. Timings on a shared machine are noisy:
-the figure is the best of a few repeats, with the median beside it.
+the figure is the best of a few repeats, with the median beside it, in wall time and in this
+process's CPU time (which leaves out the time other processes held the core: the capacity of
+one free core).
 """
 
 import argparse
@@ -27,25 +29,29 @@ def realtime_factor(robot='mobile', seconds=1.0, repeats=3, damping=2.0):
     :param seconds: simulated time per repeat, s
     :param repeats: number of timed repeats (the world is reset between them)
     :param damping: joint damping added to the compensation torque, N*m*s/rad
-    :returns: dict with ``robot``, ``steps``, ``best``, ``median`` (real-time factors),
-        ``us_per_step`` (best) and ``clip_count``
+    :returns: dict with ``robot``, ``steps``, ``best``, ``median`` (wall-clock real-time
+        factors), ``cpu_best``, ``cpu_median`` (per CPU second), ``us_per_step`` (best wall)
+        and ``clip_count``
     """
     world = World(SimConfig(robot=robot))
     try:
         model = world.dynamics_model()
         n = int(round(seconds / world.dt))
         per_twist = int(round(1.0 / world.dt))
-        factors = []
+        factors, cpu = [], []
         for _ in range(repeats):
             world.reset()
             t0 = time.perf_counter()
+            c0 = time.process_time()
             for i in range(n):
                 q, qd = world.joint_state()
                 twist = TWISTS[(i // per_twist) % len(TWISTS)] if world.mobile else None
                 world.step(model.bias(q, qd) - damping * qd, twist)
             factors.append(n * world.dt / (time.perf_counter() - t0))
+            cpu.append(n * world.dt / max(time.process_time() - c0, 1e-9))
         best = max(factors)
         return {'robot': robot, 'steps': n, 'best': best, 'median': float(np.median(factors)),
+                'cpu_best': max(cpu), 'cpu_median': float(np.median(cpu)),
                 'us_per_step': 1e6 * world.dt / best, 'clip_count': world.clip_count}
     finally:
         world.close()

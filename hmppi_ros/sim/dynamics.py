@@ -99,6 +99,10 @@ class PyBulletDynamics:
     def hand_jacobian(self, q):
         """Geometric Jacobian of the ``panda_hand`` frame origin, in ``panda_link0`` axes.
 
+        PyBullet 3.2.7 takes ``localPosition`` in the link (URDF) frame, whatever its docs say
+        about the centre of mass: ``[0, 0, 0]`` matches finite differences of the link frame
+        origin (checked), which is also where the world applies link wrenches.
+
         :param q: ``(7,)`` rad
         :returns: ``(J_linear (3, 7), J_angular (3, 7))``
         """
