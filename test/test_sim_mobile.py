@@ -179,3 +179,13 @@ def test_realtime_capacity_is_reported():
     print(f"mobile world, gravity comp each step: {r['best']:.1f}x real time (wall), "
           f"{r['cpu_best']:.1f}x per CPU second")
     assert r['steps'] == 500 and r['clip_count'] == 0
+
+
+def test_bad_twist_is_rejected_before_anything_is_applied(world):
+    world.reset()
+    steps = world.steps
+    for bad in ((0.1, float('nan'), 0.0), (0.1, 0.2)):
+        with pytest.raises(ValueError):
+            world.step(np.zeros(7), bad)
+    assert world.steps == steps and world.clip_count == 0
+    np.testing.assert_array_equal(world.wheel_targets[1], 0.0)

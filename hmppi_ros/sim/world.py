@@ -240,7 +240,8 @@ class World:
         :param base_twist: ``(3,)`` ``vx, vy, w`` in the base frame (mobile only), clipped to
             0.5 m/s, 0.5 m/s, 1.57 rad/s; None keeps the last commanded twist (ignored on a
             fixed base)
-        :raises ValueError: if ``tau`` is not 7 finite numbers (nothing is applied then)
+        :raises ValueError: if ``tau`` is not 7 finite numbers or ``base_twist`` not 3 (nothing
+            is applied then)
         """
         # Plain floats: at 1 kHz the numpy call overhead would cost more than the checks.
         if isinstance(tau, np.ndarray):
@@ -252,21 +253,16 @@ class World:
                 t = None
         if t is None or len(t) != 7:
             raise ValueError(f'tau must be 7 finite torques, got {tau!r}')
-        clipped = False
+        over = None
         for i, lim in enumerate(_TAU_LIST):
             v = t[i]
             if not -lim <= v <= lim:  # also catches NaN
                 if not math.isfinite(v):
                     raise ValueError(f'tau must be 7 finite torques, got {tau!r}')
                 t[i] = lim if v > 0 else -lim
-                self.clip_counts[i] += 1
-                clipped = True
-        self.clip_count += clipped
-        self._applied = t
-        cid = self._cid
-        pb.setJointMotorControlArray(self.body, self._arm, pb.TORQUE_CONTROL, forces=t,
-                                     physicsClientId=cid)
+                over = [i] if over is None else over + [i]
         if self.mobile:
+            # Before anything is applied: a bad twist raises and leaves the step untaken.
             if base_twist is not None:
                 key = tuple(base_twist.tolist() if isinstance(base_twist, np.ndarray)
                             else base_twist)
@@ -275,6 +271,13 @@ class World:
                     self._twist_in = key
             if not self._aligned:
                 self._align_wheels()
+        if over is not None:
+            self.clip_count += 1
+            self.clip_counts[over] += 1
+        self._applied = t
+        cid = self._cid
+        pb.setJointMotorControlArray(self.body, self._arm, pb.TORQUE_CONTROL, forces=t,
+                                     physicsClientId=cid)
         if self.wrenches:
             self._apply_wrenches()
         pb.stepSimulation(physicsClientId=cid)
