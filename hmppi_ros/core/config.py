@@ -138,9 +138,13 @@ class EnergyCostConfig:
     weight: float = param(1.0, 'overall weight', lo=0.0)
     path_weight: float = param(200.0, 'weight of c_p, distance to the reference polyline',
                                '1/rad', lo=0.0)
-    progress_weight: float = param(20.0, 'weight of c_q, interpolated progress value phi', lo=0.0)
-    velocity_weight: float = param(0.5, 'weight of ||qd - qd_ref||^2 on the nearest segment',
+    progress_weight: float = param(1.0, 'weight of c_q, interpolated progress value phi (small: a '
+                                   'strong pull outruns the planner in the hierarchy)', lo=0.0)
+    velocity_weight: float = param(2.0, 'weight of ||qd - qd_ref||^2 on the nearest segment',
                                    lo=0.0)
+    path_smoothing: float = param(0.02, 'epsilon of c_p = sqrt(d^2 + eps^2) - eps (ours): '
+                                  'quadratic within eps of the path; 0 is the plain distance',
+                                  'rad', lo=0.0)
 
 
 @dataclass
@@ -267,7 +271,7 @@ class ControllerConfig:
     num_samples: int = param(500, 'K, rollouts per step', lo=4, hi=100000)
     horizon: int = param(2, 'H, steps per rollout', lo=1, hi=50)
     dt: float = param(0.02, 'rollout step', 's', lo=1e-4, hi=1.0)
-    temperature: float = param(0.1, 'lambda, softmax temperature', lo=1e-9)
+    temperature: float = param(0.2, 'lambda, softmax temperature', lo=1e-9)
     noise_std: list = param([4.0] * 7, 'std of the acceleration noise', 'rad/s^2', lo=0.0,
                             length=7)
     step_size_mean: float = param(0.8, 'alpha_mu, blend of the new mean', lo=0.0, hi=1.0)
@@ -278,8 +282,8 @@ class ControllerConfig:
                                     'm/s, m/s, rad/s', lo=0.0, length=3)
     arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
                             'm', length=3)
-    costs: list = param(['energy', 'joint_limits', 'velocity', 'task_pose'],
-                        'cost terms to build, in order')
+    costs: list = param(['energy', 'joint_limits', 'velocity'],
+                        'cost terms to build, in order (task_pose needs the planner pose term)')
     energy: EnergyCostConfig = section(EnergyCostConfig)
     joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
@@ -292,6 +296,10 @@ class ControllerConfig:
                      'N*m*s/rad', lo=0.0, length=7)
     gain_margin: float = param(0.3, 'largest Kd*dt/M_ii allowed at the command period',
                                lo=0.01, hi=1.0)
+    desired_blend: float = param(0.2, 'beta, share of the measured state blended into the '
+                                 'integrated desired state of eq. 1 each step', lo=0.0, hi=1.0)
+    desired_max_error: float = param(0.05, 'cap on |q_des - q| so the PD part of eq. 1 stays '
+                                     'bounded after a push', 'rad', lo=0.0)
     reference_timeout: float = param(0.5, 'hold when the reference is older than this', 's',
                                      lo=0.01, hi=60.0)
     state_timeout: float = param(0.05, 'stop commanding when joint_states is older than this',

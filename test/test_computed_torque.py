@@ -1,0 +1,125 @@
+"""Computed-torque law (eq. 1 + gravity) and the zero-order-hold gain cap, on analytic models.
+
+PyBullet stability at the configured rate is tested with the simulator (test_sim_*); here the
+dynamics model is a stub with a constant mass matrix, so every number can be checked by hand.
+"""
+
+import numpy as np
+import pytest
+
+from hmppi_ros.core.computed_torque import ComputedTorque, stable_gains
+from hmppi_ros.core.config import ControllerConfig, TAU_MAX
+
+# A typical Panda mass-matrix diagonal at the ready pose (kg m^2); the wrist is tiny (DESIGN §6).
+M_DIAG = np.array([0.35, 2.2, 0.45, 1.0, 0.02, 0.03, 0.004])
+
+
+class ConstantModel:
+    """``M`` constant, ``C qd + g`` = a constant gravity vector plus linear damping."""
+
+    def __init__(self, mass, gravity=None, damping=0.0):
+        self.mass = np.asarray(mass, dtype=float)
+        self.gravity = np.zeros(7) if gravity is None else np.asarray(gravity, dtype=float)
+        self.damping = damping
+        self.calls = 0
+
+    def mass_matrix(self, q):
+        self.calls += 1
+        return self.mass
+
+    def bias(self, q, qd):
+        return self.gravity + self.damping * np.asarray(qd)
+
+
+def spd_matrix(seed=0):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(0.0, 0.1, (7, 7))
+    return a @ a.T + np.diag(M_DIAG)
+
+
+def test_torque_equals_eq1_by_hand():
+    m = spd_matrix()
+    g = np.array([0.0, -20.0, 0.5, 10.0, 0.3, 1.0, 0.0])
+    kp = np.array([100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0])
+    kd = np.array([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0])
+    law = ComputedTorque(ConstantModel(m, g, damping=0.1), kp, kd)
+    q = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    qd = np.array([0.1, -0.2, 0.0, 0.3, 0.0, -0.1, 0.2])
+    q_des = q + np.array([0.01, -0.02, 0.0, 0.005, 0.01, 0.0, -0.01])
+    qd_des = qd + np.array([0.0, 0.05, -0.05, 0.0, 0.1, 0.0, 0.0])
+    qdd_des = np.array([0.5, -1.0, 0.2, 0.0, 1.0, -0.5, 2.0])
+    tau = law.torque(q, qd, q_des, qd_des, qdd_des)
+    # Eq. 1 with g: M qdd_d + (C qd + g) + Kp (q_d - q) + Kd (qd_d - qd), term by term.
+    expected = np.zeros(7)
+    for i in range(7):
+        expected[i] = (sum(m[i, j] * qdd_des[j] for j in range(7)) + g[i] + 0.1 * qd[i]
+                       + kp[i] * (q_des[i] - q[i]) + kd[i] * (qd_des[i] - qd[i]))
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+    assert law.clipped_count == 0
+    # At the desired state with zero acceleration only gravity (and damping) remain.
+    np.testing.assert_allclose(law.torque(q, qd, q, qd, np.zeros(7)), g + 0.1 * qd, atol=1e-12)
+
+
+def test_torque_is_clipped_and_clipping_is_counted():
+    law = ComputedTorque(ConstantModel(np.diag(M_DIAG)), np.zeros(7), np.zeros(7))
+    q = np.zeros(7)
+    big = np.array([1000.0, -1000.0, 1000.0, -1000.0, 1000.0, -1000.0, 1000.0])
+    tau = law.torque(q, q, q, q, big)
+    limits = np.asarray(TAU_MAX)
+    # Joints whose unclipped torque exceeds the limit sit exactly on it, with the right sign.
+    raw = M_DIAG * big
+    over = np.abs(raw) > limits
+    assert over.any() and not over.all()
+    np.testing.assert_allclose(tau[over], np.sign(raw[over]) * limits[over])
+    np.testing.assert_allclose(tau[~over], raw[~over])
+    assert law.clipped_count == 1
+    law.torque(q, q, q, q, np.zeros(7))          # within limits: not counted
+    assert law.clipped_count == 1
+    law.torque(q, q, q, q, -big)
+    assert law.clipped_count == 2
+    assert np.all(np.abs(law.torque(q, q, q, q, 1e6 * big)) <= limits)
+
+
+@pytest.mark.parametrize('period', [0.001, 0.005])
+def test_stable_gains_caps_kd_dt_over_m_at_margin(period):
+    cfg = ControllerConfig()
+    kp, kd = stable_gains(cfg.kp, cfg.kd, M_DIAG, period, cfg.gain_margin)
+    ratio = kd * period / M_DIAG
+    assert np.all(ratio <= cfg.gain_margin + 1e-12)
+    nominal = np.asarray(cfg.kd) * period / M_DIAG
+    capped = nominal > cfg.gain_margin
+    # Joints that were already fine keep their nominal gains ...
+    np.testing.assert_allclose(kd[~capped], np.asarray(cfg.kd)[~capped])
+    np.testing.assert_allclose(kp[~capped], np.asarray(cfg.kp)[~capped])
+    # ... capped ones sit exactly at the margin and keep a damping ratio of at least 0.7.
+    np.testing.assert_allclose(ratio[capped], cfg.gain_margin)
+    assert np.all(kp[capped] <= kd[capped] ** 2 / (2.0 * M_DIAG[capped]) + 1e-12)
+    zeta = kd / (2.0 * np.sqrt(np.maximum(kp, 1e-12) * M_DIAG))
+    assert np.all(zeta[capped] >= 1.0 / np.sqrt(2.0) - 1e-9)
+    if period == 0.005:
+        assert capped[6], 'at 200 Hz the wrist (M_77 ~ 0.004) must be capped'
+
+
+def zoh_peak_error(kp, kd, m, period, steps=400, q0=0.3):
+    """1-DoF joint under PD computed once per period and held (zero-order hold), exact."""
+    q, qd, worst = q0, 0.0, abs(q0)
+    sub = 20
+    h = period / sub
+    for _ in range(steps):
+        tau = -kp * q - kd * qd
+        for _ in range(sub):     # fine integration of the held torque
+            qd += tau / m * h
+            q += qd * h
+        worst = max(worst, abs(q))
+    return worst, abs(q)
+
+
+def test_stable_gains_make_the_held_pd_converge_where_nominal_diverges():
+    cfg = ControllerConfig()
+    period = 1.0 / cfg.rate
+    i = 6   # the wrist, the worst joint (DESIGN §6)
+    kp, kd = stable_gains(cfg.kp, cfg.kd, M_DIAG, period, cfg.gain_margin)
+    _, final_nominal = zoh_peak_error(cfg.kp[i], cfg.kd[i], M_DIAG[i], period)
+    assert not np.isfinite(final_nominal) or final_nominal > 1.0, 'nominal gains must diverge'
+    peak, final = zoh_peak_error(kp[i], kd[i], M_DIAG[i], period)
+    assert peak <= 0.3 + 1e-12 and final < 1e-3

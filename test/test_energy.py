@@ -1,0 +1,350 @@
+"""Energy cost (eq. 28-31) against hand computations, and the Energy-MPPI closed loop.
+
+The closed loops run in pure core: the plant integrates the commanded ``qdd`` (and base twist)
+with semi-implicit Euler at the controller rate (200 Hz), so they show what the controller
+alone does: track a reference polyline, reach its end, and come back onto it after the state
+is displaced by 0.1 rad on every joint.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from hmppi_ros.core.config import ControllerConfig, READY_Q
+from hmppi_ros.core.costs import build_costs, CostContext, Rollout
+from hmppi_ros.core.energy import EnergyController, wrap_angle
+from hmppi_ros.core.types import Reference, RobotState
+
+READY = np.array(READY_Q)
+
+
+def energy_term(mobile=False, dtype=torch.float64, **fields):
+    cfg = ControllerConfig(robot='mobile' if mobile else 'fixed')
+    for k, v in fields.items():
+        setattr(cfg.energy, k, v)
+    ctx = CostContext(mobile, dtype, torch.device('cpu'), torch.full((2,), 0.02, dtype=dtype))
+    (term,) = build_costs(['energy'], cfg, ctx)
+    return term
+
+
+def hand_nearest(x, knots):
+    """Brute force point-to-polyline (DESIGN §5): loops over segments, float64."""
+    best = None
+    for i in range(max(len(knots) - 1, 1)):
+        a = knots[i]
+        b = knots[min(i + 1, len(knots) - 1)]
+        d = b - a
+        length = math.sqrt(float(d @ d))
+        if length > 1e-12:
+            t = min(max(float((x - a) @ d) / length, 0.0), length)
+            p = a + t * d / length
+            tau = t / length
+        else:
+            p, tau = a, 0.0
+        c = math.sqrt(float((x - p) @ (x - p)))
+        if best is None or c < best[0] - 1e-12:
+            best = (c, i, tau, p)
+    return best
+
+
+def hand_phi(knots):
+    seg = np.sqrt(((knots[1:] - knots[:-1]) ** 2).sum(-1))
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    return arc[-1] - arc
+
+
+def lift(points2d, dim=7):
+    """Embed 2-D points in joint space around the ready pose (only joints 1, 2 move)."""
+    p = np.asarray(points2d, dtype=float)
+    out = np.tile(READY[:dim] if dim <= 7 else np.r_[READY, 0, 0, 0], (len(p), 1))
+    out[:, :2] += p
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# The cost term itself.
+
+def test_energy_hand_computation_on_tiny_polyline():
+    # L-shaped path (0,0) -> (1,0) -> (1,1): phi = remaining arc length = [2, 1, 0].
+    term = energy_term(path_smoothing=0.0, velocity_weight=0.0)
+    knots = lift([[0, 0], [1, 0], [1, 1]])
+    term.set_reference(knots)
+    np.testing.assert_allclose(term.phi, [2.0, 1.0, 0.0])
+    assert np.all(np.diff(term.phi) < 0), 'phi must decrease along the path'
+    cases = [
+        # point, c_p, segment, tau, c_q
+        ([-0.5, 0.2], math.hypot(0.5, 0.2), 0, 0.0, 2.0),    # before the start: clip at 0
+        ([0.4, -0.3], 0.3, 0, 0.4, 1.6),                      # interior of segment 0
+        ([1.2, 0.7], 0.2, 1, 0.7, 0.3),                       # interior of segment 1
+        ([1.3, 1.5], math.hypot(0.3, 0.5), 1, 1.0, 0.0),     # past the end: clip at ||d||
+    ]
+    x = torch.as_tensor(lift([c[0] for c in cases]))
+    out = term.terms(x)
+    for i, (_, c_p, seg, tau, c_q) in enumerate(cases):
+        assert float(out['c_p'][i]) == pytest.approx(c_p, abs=1e-9)
+        assert int(out['segment'][i]) == seg
+        assert float(out['tau'][i]) == pytest.approx(tau, abs=1e-9)
+        assert float(out['c_q'][i]) == pytest.approx(c_q, abs=1e-9)
+    # c = path_weight * c_p + progress_weight * c_q (eq. 31's c = c_q + c_p, weighted).
+    cfg = term.cfg
+    expected = [cfg.path_weight * c[1] + cfg.progress_weight * c[4] for c in cases]
+    np.testing.assert_allclose(term.cost_flat(x, x).numpy(), expected, rtol=1e-9)
+
+
+def test_energy_matches_brute_force_with_smoothing_and_velocity():
+    rng = np.random.default_rng(3)
+    term = energy_term(dtype=torch.float32)
+    knots = READY + np.cumsum(rng.normal(0.0, 0.05, (20, 7)), axis=0)
+    vel = rng.normal(0.0, 0.3, (20, 7))
+    term.set_reference(knots, vel)
+    phi = hand_phi(knots)
+    x = knots[rng.integers(0, 20, 400)] + rng.normal(0.0, 0.08, (400, 7))
+    xd = rng.normal(0.0, 0.5, (400, 7))
+    cfg = term.cfg
+    expected = []
+    for xi, vi in zip(x, xd):
+        c_p, i, tau, _ = hand_nearest(xi, knots)
+        c_q = (1 - tau) * phi[i] + tau * phi[i + 1]
+        v_ref = (1 - tau) * vel[i] + tau * vel[i + 1]
+        eps = cfg.path_smoothing
+        expected.append(cfg.path_weight * (math.sqrt(c_p ** 2 + eps ** 2) - eps)
+                        + cfg.progress_weight * c_q
+                        + cfg.velocity_weight * float((vi - v_ref) @ (vi - v_ref)))
+    got = term.cost_flat(torch.as_tensor(x, dtype=torch.float32),
+                         torch.as_tensor(xd, dtype=torch.float32)).double().numpy()
+    np.testing.assert_allclose(got, expected, rtol=1e-4, atol=2e-3)
+
+
+def test_energy_degenerate_segments_and_single_knot():
+    term = energy_term(path_smoothing=0.0, velocity_weight=0.0)
+    # A repeated knot in the middle (zero-length segment) must not produce NaN or a jump.
+    knots = lift([[0, 0], [0.5, 0], [0.5, 0], [1, 0]])
+    term.set_reference(knots)
+    np.testing.assert_allclose(term.phi, [1.0, 0.5, 0.5, 0.0])
+    x = torch.as_tensor(lift([[0.5, 0.2], [0.75, -0.1], [-1.0, 0.0]]))
+    out = term.terms(x)
+    assert torch.isfinite(out['c_p']).all() and torch.isfinite(out['c_q']).all()
+    np.testing.assert_allclose(out['c_p'].numpy(), [0.2, 0.1, 1.0], atol=1e-12)
+    np.testing.assert_allclose(out['c_q'].numpy(), [0.5, 0.25, 1.0], atol=1e-12)
+    # One knot: hold. c_p is the distance to it, c_q is 0.
+    term.set_reference(lift([[0.3, 0.4]]))
+    out = term.terms(torch.as_tensor(lift([[0, 0], [0.3, 0.4]])))
+    np.testing.assert_allclose(out['c_p'].numpy(), [0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out['c_q'].numpy(), [0.0, 0.0], atol=1e-12)
+    with pytest.raises(ValueError):
+        term.set_reference(np.full((3, 7), np.nan))
+
+
+def test_energy_is_a_cost_term_over_k_h():
+    term = energy_term(mobile=True, dtype=torch.float32)
+    knots = np.c_[np.tile(READY, (5, 1)), np.linspace(0, 1, 5), np.zeros(5), np.zeros(5)]
+    term.set_reference(knots)
+    k, h = 6, 2
+    q = torch.as_tensor(np.tile(READY, (k, h, 1)), dtype=torch.float32)
+    base = torch.zeros(k, h, 3)
+    base[:, :, 0] = torch.linspace(-0.5, 1.5, k)[:, None]
+    roll = Rollout(q, torch.zeros_like(q), torch.zeros_like(q), torch.full((h,), 0.02), base,
+                   torch.zeros(k, h, 3))
+    c = term(roll)
+    assert c.shape == (k, h)
+    # Lower cost with more progress along the path, higher again past its end.
+    per_sample = c[:, 0].numpy()
+    assert np.all(np.diff(per_sample[:4]) < 0) and per_sample[-1] > per_sample[-2] - 1e-6
+
+
+# ------------------------------------------------------------------------------------------
+# Closed loop in pure core.
+
+RATE = 200.0
+
+
+def curved_reference(n=20, duration=2.0):
+    """A 20-knot curved joint-space path from the ready pose, 0.5 rad on the largest joint."""
+    s = np.linspace(0.0, 1.0, n)
+    delta = np.array([0.5, 0.3, -0.4, 0.4, 0.3, -0.3, 0.5])
+    bend = np.array([0.0, 0.1, 0.05, -0.1, 0.1, 0.0, -0.1])
+    q = READY + s[:, None] * delta + np.sin(np.pi * s)[:, None] * bend
+    times = s * duration
+    qd = np.gradient(q, times, axis=0)
+    qd[[0, -1]] = 0.0
+    return Reference(times, q, qd, np.zeros_like(q))
+
+
+def polyline_error(x, knots):
+    """Max over joints of the offset to the nearest polyline point (brute force)."""
+    _, _, _, p = hand_nearest(x, knots)
+    return float(np.abs(x - p).max())
+
+
+def run_fixed(ctrl, ref, pushes, duration):
+    q, qd, t, dt = READY.copy(), np.zeros(7), 0.0, 1.0 / RATE
+    log = []
+    push_steps = {int(round(tp * RATE)): tp for tp in pushes}
+    for k in range(int(round(duration * RATE))):
+        if k in push_steps:
+            q = q + 0.1          # displace every joint by 0.1 rad
+        cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=t))
+        qd = qd + cmd.qdd * dt   # semi-implicit Euler at the controller rate
+        q = q + qd * dt
+        t += dt
+        log.append((k * dt, polyline_error(q, ref.q), float(np.abs(q - ref.q[-1]).max()), cmd))
+    return log
+
+
+def recovery_time(log, t_push, tol=0.02, until=None):
+    """Seconds from the displacement (applied before the step at ``t_push``) to ``< tol``."""
+    after = [(t, e) for t, e, _, _ in log
+             if t > t_push - 1e-9 and (until is None or t < until - 1e-9)]
+    for t, e in after:
+        if e < tol:
+            back = t
+            break
+    else:
+        return None, max(e for _, e in after)
+    # Once back it must stay within the tolerance.
+    return back - t_push, max(e for t, e in after if t >= back)
+
+
+def test_closed_loop_tracks_reaches_end_and_recovers_from_displacement():
+    ctrl = EnergyController(ControllerConfig())
+    ref = curved_reference()
+    ctrl.set_reference(ref)
+    log = run_fixed(ctrl, ref, pushes=[0.9, 3.0], duration=4.5)
+    before = [e for t, e, _, _ in log if t < 0.9 - 1e-9]
+    tracking = max(before)
+    end_error = min(d for t, _, d, _ in log if t < 3.0 - 1e-9)
+    rec_mid, stay_mid = recovery_time(log, 0.9, until=3.0)
+    rec_end, stay_end = recovery_time(log, 3.0)
+    final = log[-1][2]
+    print(f'\nenergy closed loop: tracking error {tracking * 1e3:.2f} mrad, end reached to '
+          f'{end_error * 1e3:.2f} mrad; recovery from +0.1 rad on every joint: mid-path '
+          f'{rec_mid:.3f} s, at the end {rec_end:.3f} s; final error {final * 1e3:.2f} mrad')
+    assert tracking < 0.005
+    assert end_error < 0.005, 'the controller must reach the end of the reference'
+    assert rec_mid is not None and rec_mid < 0.5 and stay_mid < 0.02
+    assert rec_end is not None and rec_end < 0.5 and stay_end < 0.02
+    assert final < 0.005
+    cmd = log[-1][3]
+    assert set(cmd.info) >= {'cost', 'ess', 'compute_ms'}
+    assert 1.0 <= cmd.info['ess'] <= ctrl.K
+    assert np.all(np.abs(np.array([c.qdd for *_, c in log])) <= ControllerConfig().max_acceleration
+                  + 1e-6)
+
+
+def test_desired_state_follows_integration_and_is_capped():
+    cfg = ControllerConfig()
+    ctrl = EnergyController(cfg)
+    ref = curved_reference()
+    ctrl.set_reference(ref)
+    q, qd, dt = READY.copy(), np.zeros(7), 1.0 / RATE
+    first = ctrl.step(RobotState(q.copy(), qd.copy(), time=0.0))
+    np.testing.assert_allclose(first.q_des, q)
+    np.testing.assert_allclose(first.qd_des, qd)
+    gaps = []
+    cmd = first
+    for k in range(1, 200):
+        # Exact zero-order hold of qdd (what a torque-controlled arm with a perfect model does).
+        q = q + qd * dt + 0.5 * cmd.qdd * dt * dt
+        qd = qd + cmd.qdd * dt
+        if k == 150:
+            q = q + 0.1
+        cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=k * dt))
+        gaps.append(float(np.abs(cmd.q_des - q).max()))
+    # A perfect plant follows the integrated desired state: the PD part of eq. 1 stays idle.
+    assert max(gaps[:140]) < 1e-9
+    # Right after the displacement the gap is capped, then the blend closes it.
+    assert gaps[149] <= cfg.desired_max_error + 1e-12
+    assert gaps[-1] < 0.2 * cfg.desired_max_error
+
+
+def test_holds_without_reference_and_is_deterministic():
+    def run():
+        ctrl = EnergyController(ControllerConfig())
+        q, qd, dt, out = READY + 0.0, np.zeros(7), 1.0 / RATE, []
+        for k in range(100):
+            cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=k * dt))
+            qd = qd + cmd.qdd * dt
+            q = q + qd * dt
+            out.append(cmd.qdd)
+        return q, np.array(out)
+
+    q1, a1 = run()
+    q2, a2 = run()
+    np.testing.assert_array_equal(a1, a2)
+    assert np.abs(q1 - READY).max() < 0.005, 'a one-knot reference holds the first state'
+
+
+def test_mobile_base_follows_reference_across_yaw_wrap():
+    cfg = ControllerConfig(robot='mobile')
+    ctrl = EnergyController(cfg)
+    n, duration = 20, 3.0
+    s = np.linspace(0.0, 1.0, n)
+    times = s * duration
+    q = READY + s[:, None] * np.array([0.2, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0])
+    # Heading from 2.9 rad through +-pi to 3.5 rad, published wrapped to [-pi, pi).
+    yaw = 2.9 + 0.6 * s
+    base = np.stack([0.8 * s, 0.3 * np.sin(np.pi * s), wrap_angle(yaw)], 1)
+    world_vel = np.gradient(np.c_[base[:, :2], yaw], times, axis=0)
+    c, si = np.cos(yaw), np.sin(yaw)
+    base_vel = np.stack([c * world_vel[:, 0] + si * world_vel[:, 1],
+                         -si * world_vel[:, 0] + c * world_vel[:, 1], world_vel[:, 2]], 1)
+    qd = np.gradient(q, times, axis=0)
+    qd[[0, -1]] = 0.0
+    base_vel[[0, -1]] = 0.0
+    ctrl.set_reference(Reference(times, q, qd, np.zeros_like(q), base, base_vel))
+    knots = np.c_[q, base[:, :2], yaw]
+
+    x, xd, b, dt, t = READY.copy(), np.zeros(7), np.array([0.0, 0.0, 2.9]), 1.0 / RATE, 0.0
+    errors, speeds = [], []
+    for k in range(int(4.0 * RATE)):
+        if k == int(1.0 * RATE):
+            b = b + np.array([0.1, -0.1, 0.1])     # shove the base off its path
+        cmd = ctrl.step(RobotState(x.copy(), xd.copy(), wrap_angle(b), np.zeros(3), t))
+        xd = xd + cmd.qdd * dt
+        x = x + xd * dt
+        vx, vy, w = cmd.base_twist
+        b = b + dt * np.array([vx * math.cos(b[2]) - vy * math.sin(b[2]),
+                               vx * math.sin(b[2]) + vy * math.cos(b[2]), w])
+        t += dt
+        # Stamped with the step's own time: the shove at 1.0 s shows in the entry stamped 1.0.
+        errors.append((k * dt, polyline_error(np.r_[x, b], knots)))
+        speeds.append(np.abs(cmd.base_twist))
+    before = max(e for t, e in errors if t < 1.0 - 1e-9)
+    rec = next(t for t, e in errors if t > 1.0 - 1e-9 and e < 0.02) - 1.0
+    print(f'\nmobile closed loop: tracking error {before * 1e3:.2f} mrad/mm, recovery from a '
+          f'0.1 m / 0.1 rad base shove {rec:.3f} s, final base {b.round(4)}')
+    assert before < 0.01
+    assert rec < 0.6
+    assert max(e for t, e in errors if t > 1.0 + rec - 1e-9) < 0.02
+    np.testing.assert_allclose(b, [0.8, 0.0, 3.5], atol=0.01)
+    assert np.all(np.max(speeds, 0) <= np.array(cfg.base_max_velocity) + 1e-6)
+
+
+def test_task_pose_term_reuses_the_planner_pose_cost():
+    from hmppi_ros.core.costs import COST_TERMS
+    if 'pose' not in COST_TERMS:
+        pytest.skip('the planner pose term is not registered')
+    cfg = ControllerConfig()
+    cfg.costs = ['energy', 'joint_limits', 'velocity', 'task_pose']
+    cfg.task_pose.enabled = True
+    ctrl = EnergyController(cfg)
+    assert [t.name for t in ctrl.terms] == cfg.costs
+    ctrl.set_reference(curved_reference())
+    ctrl.set_goal([0.5, 0.2, 0.4], [1.0, 0.0, 0.0, 0.0])
+    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(7), time=0.0))
+    assert np.all(np.isfinite(cmd.qdd)) and cmd.info['cost'] > 0
+
+
+def test_mobile_first_heading_takes_the_reference_branch():
+    ctrl = EnergyController(ControllerConfig(robot='mobile'))
+    hold = np.array([[0.0, 0.0, math.pi - 0.01]])
+    z = np.zeros((1, 7))
+    ctrl.set_reference(Reference(np.zeros(1), READY[None], z, z, hold, np.zeros((1, 3))))
+    # -pi + 0.01 is 0.02 rad from the knot, not 2 pi - 0.02.
+    base = np.array([0.0, 0.0, -math.pi + 0.01])
+    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(7), base, np.zeros(3), 0.0))
+    offset = ctrl.distance_to_reference(READY, base)
+    assert abs(offset[9]) == pytest.approx(0.02, abs=1e-5)
+    assert abs(cmd.base_twist[2]) < 1.0
