@@ -261,3 +261,14 @@ def test_mobile_base_approaches_far_goal_by_base_motion():
     assert np.linalg.norm(bases[20, :2]) > 0.8
     assert max(postures[:15]) < 0.6
     assert min(errors) < 0.02
+
+
+def test_float64_and_auto_device():
+    cfg = PlannerConfig(dtype='float64', device='auto', num_samples=64)
+    p = StormPlanner(cfg)
+    assert p.actions.dtype == torch.float64 and p.device.type in ('cpu', 'cuda')
+    p.set_state(ready_state())
+    plan = p.optimize()
+    assert plan.reference.q.dtype == np.float64 and np.isfinite(plan.info['cost'])
+    with pytest.raises(ValueError):
+        StormPlanner(PlannerConfig(num_samples=12, num_zero_samples=10))
