@@ -1,0 +1,106 @@
+"""``hmppi experiment NAME``: run an experiment and write results.json, report.md and plots.
+
+Usage::
+
+    hmppi experiment compare [--config F] [--goals F] [--out DIR] [--ros] [--seed N]
+    python -m hmppi_ros.experiments.cli push --out results/push
+
+``hmppi_ros.tools.cli`` delegates ``hmppi experiment ...`` to :func:`main`.
+"""
+
+import argparse
+import shlex
+import sys
+
+from .scenarios import EXPERIMENTS, MODES_ALL
+
+
+def build_parser(prog='hmppi experiment'):
+    """Build the argument parser.
+
+    :param prog: program name shown in the usage
+    """
+    p = argparse.ArgumentParser(
+        prog=prog, description='Run an experiment in lock-step on sim time (or over the ROS '
+        'stack with --ros) and write DIR/results.json, DIR/report.md and PNG plots.')
+    p.add_argument('name', choices=sorted(EXPERIMENTS),
+                   help='; '.join(f'{k}: {v.description}' for k, v in sorted(EXPERIMENTS.items())))
+    p.add_argument('--config', help='ROS parameter YAML (default: the experiment\'s, '
+                   'config/fixed_base.yaml or config/mobile_base.yaml); fixed/mobile work too')
+    p.add_argument('--goals', help='YAML goal file replacing the built-in goals: a list of '
+                   '{position: [x,y,z], orientation: [qx,qy,qz,qw], pushes: [{time, force, '
+                   'duration, link}], timeout}')
+    p.add_argument('--out', help='output folder (default results/NAME)')
+    p.add_argument('--ros', action='store_true', help='run over the three-node ROS 2 stack')
+    p.add_argument('--seed', type=int, default=0, help='base seed (default 0)')
+    p.add_argument('--modes', nargs='+', choices=MODES_ALL,
+                   help='modes to run (default: the experiment\'s)')
+    p.add_argument('--timeout', type=float, help='per-trial timeout, sim s')
+    p.add_argument('--max-goals', type=int, help='use only the first N goals (quick runs)')
+    p.add_argument('--no-snapshots', action='store_true', help='skip the snapshot strips')
+    p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                   help='config override, e.g. hmppi_planner.rate=20 (YAML value); repeatable')
+    return p
+
+
+def parse_overrides(items):
+    """Turn ``node.param=value`` strings into ``{node: {param: value}}``.
+
+    :param items: list of strings
+    :raises ValueError: on a malformed item
+    """
+    import yaml
+    out = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        node, dot, param = key.partition('.')
+        if not sep or not dot or not param:
+            raise ValueError(f'--set {item!r}: expected NODE.PARAM=VALUE, e.g. '
+                             'hmppi_planner.rate=20')
+        out.setdefault(node, {})[param] = yaml.safe_load(value)
+    return out
+
+
+def main(argv=None):
+    """Run the experiment named in ``argv``; returns the exit code.
+
+    :param argv: arguments after ``experiment`` (default ``sys.argv[1:]``)
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    from ..core.config import ConfigError
+    from .goals import GoalFileError
+    from .scenarios import run_experiment
+    try:
+        overrides = parse_overrides(args.set)
+        result = run_experiment(
+            args.name, config=args.config, goals_file=args.goals, out_dir=args.out,
+            seed=args.seed, modes=args.modes, ros=args.ros, timeout=args.timeout,
+            snapshots=not args.no_snapshots, max_goals=args.max_goals, overrides=overrides,
+            command='hmppi experiment ' + ' '.join(shlex.quote(a) for a in argv))
+    except (GoalFileError, ConfigError, ValueError) as exc:
+        print(f'hmppi experiment: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('hmppi experiment: interrupted', file=sys.stderr)
+        return 130
+    out = result['meta']
+    for mode, s in result['summary'].items():
+        if not isinstance(s, dict) or 'trials' not in s:
+            continue
+        ttg = (s.get('time_to_goal_s') or {}).get('median')
+        print(f'{args.name} {mode}: {s["successes"]}/{s["trials"]} reached, median time to goal '
+              f'{"n/a" if ttg is None else f"{ttg:.2f} s"}, median compute '
+              f'{(s.get("compute_ms") or {}).get("median") or float("nan"):.2f} ms')
+    ratios = result['summary'].get('ratios_single_over_hierarchical')
+    if ratios:
+        print('single/hierarchical ratios: ' + ', '.join(
+            f'{k} {v:.2f}x' for k, v in ratios.items() if v is not None))
+    print(f'wrote {args.out or "results/" + args.name}/results.json, report.md '
+          f'({len(result["figures"])} plots, {len(result["strips"])} snapshot strips); '
+          f'runner {out["runner"]}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,676 @@
+"""Experiment definitions (compare, push, mobile) and the loop that runs and reports them.
+
+Each experiment is a goal set, the modes to run on it, a config file and a few overrides. The
+runner interleaves modes per goal (so an interrupted run still compares like with like), prints
+a progress line per trial, then writes ``results.json``, ``report.md``, plots and snapshot
+strips into the output folder.
+"""
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+import shutil
+import sys
+import time
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import goals as goals_mod
+from . import report as rp
+
+MODES_ALL = ('hierarchical', 'single_level')
+
+# Report figures reproduced by the snapshot strips, per experiment and mode.
+FIGURES = {
+    ('compare', 'hierarchical'): 'fig5 goal reaching, hierarchical MPPI',
+    ('compare', 'single_level'): 'goal reaching, single-level STORM',
+    ('push', 'single_level'): 'fig6 push during the motion, single-level STORM',
+    ('push', 'hierarchical'): 'fig7 push during the motion, hierarchical MPPI',
+    ('mobile', 'hierarchical'): 'fig8/9 mobile-base goal out of reach, hierarchical MPPI',
+    ('mobile', 'single_level'): 'mobile-base goal out of reach, single-level STORM',
+}
+
+
+@dataclass
+class Experiment:
+    """One experiment: goals, modes, config, timeout and what to render.
+
+    :param name: CLI name
+    :param description: one line for the report
+    :param config: ``fixed`` / ``mobile`` / a file
+    :param modes: modes run on every goal
+    :param timeout: default per-trial timeout, sim s
+    :param make_goals: ``f(seed) -> [Goal]`` built-in goal set
+    :param expand: ``f(goals) -> [Goal]`` applied to a goal file's goals (e.g. add pushes)
+    :param snapshot_trials: which goal indices get snapshot strips
+    :param snapshot_every: render interval, sim s
+    :param overrides: ``{node: {param: value}}`` on top of the config file
+    :param settle: sim seconds kept after reaching (plots)
+    """
+
+    name: str
+    description: str
+    config: str
+    modes: tuple
+    timeout: float
+    make_goals: Callable
+    expand: Optional[Callable] = None
+    snapshot_trials: tuple = (0,)
+    snapshot_every: float = 0.1
+    overrides: dict = field(default_factory=dict)
+    settle: float = 0.3
+
+
+def _push_goals(seed, n_goals=2):
+    """Built-in push set: each default push applied to each of ``n_goals`` fixed goals."""
+    return expand_pushes(goals_mod.fixed_goals(n_goals, seed))
+
+
+def expand_pushes(goals):
+    """Give each goal without pushes one trial per default push (goals with pushes stay).
+
+    :param goals: list of :class:`Goal`
+    """
+    out = []
+    for g in goals:
+        if g.pushes:
+            out.append(g)
+            continue
+        for label, push in goals_mod.push_schedule():
+            out.append(goals_mod.Goal(position=list(g.position), orientation=list(g.orientation),
+                                      pushes=[push], timeout=g.timeout,
+                                      name=f'{g.name}/{label}'))
+    return out
+
+
+def _push_snapshot_index(goals):
+    """The 40 N downward push on the first goal (the report's figures 6/7), if present."""
+    for i, g in enumerate(goals):
+        if g.name.endswith('/down40N'):
+            return (i,)
+    return (0,)
+
+
+# The shipped gain_margin (0.3) caps Kd_i dt / M_ii with M's diagonal at the ready pose, but M is
+# strongly coupled: where joints 1 and 3 line up (q2 near 0) its smallest eigenvalue drops ~5x
+# and the 5 ms zero-order hold of the PD part goes unstable there (joints 1 and 3 spin up in
+# opposite directions at +-87 N m; measured spectral radius 2.1 at q2 = -0.23). 0.05 keeps the
+# hold stable over the sampled workspace. Same parameter the controller node reads, so the ROS
+# runs get it too. (Owned by the controller config; see the experiments' report.)
+STABLE_GAINS = {'hmppi_controller': {'gain_margin': 0.05}}
+
+EXPERIMENTS = {
+    'compare': Experiment(
+        name='compare',
+        description='single-level STORM vs hierarchical MPPI on the same fixed-base goals',
+        config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
+        make_goals=lambda seed: goals_mod.fixed_goals(10, seed), overrides=STABLE_GAINS),
+    'push': Experiment(
+        name='push',
+        description='pushes on panda_hand during the motion (downward 10-60 N and lateral, '
+                    '0.2 s), both modes',
+        config='fixed', modes=('single_level', 'hierarchical'), timeout=10.0,
+        make_goals=_push_goals, expand=expand_pushes, overrides=STABLE_GAINS),
+    'mobile': Experiment(
+        name='mobile',
+        description='mobile base: goals 1-3 m away, outside the arm\'s reach from the start',
+        config='mobile', modes=('hierarchical',), timeout=30.0,
+        make_goals=lambda seed: goals_mod.mobile_goals(5, seed),
+        snapshot_trials=(0, 1), snapshot_every=0.25, overrides=STABLE_GAINS),
+}
+
+
+class Progress:
+    """A one-line progress report per trial: index, elapsed, ETA (on stderr).
+
+    :param total: number of trials
+    :param name: experiment name
+    :param stream: where to write
+    """
+
+    def __init__(self, total, name, stream=None):
+        self.total = total
+        self.name = name
+        self.stream = stream or sys.stderr
+        self.start = time.monotonic()
+        self.done = 0
+
+    @staticmethod
+    def clock(seconds):
+        """Format seconds as ``m:ss``.
+
+        :param seconds: duration
+        """
+        seconds = int(round(seconds))
+        return f'{seconds // 60}:{seconds % 60:02d}'
+
+    def begin(self, index, label):
+        """Announce a trial.
+
+        :param index: 0-based trial index
+        :param label: mode and goal
+        """
+        self.stream.write(f'[{self.name}] trial {index + 1}/{self.total} {label} ...\n')
+        self.stream.flush()
+
+    def end(self, index, label, result):
+        """Report a finished trial with elapsed time and ETA.
+
+        :param index: 0-based trial index
+        :param label: mode and goal
+        :param result: the trial's metrics
+        """
+        self.done = index + 1
+        elapsed = time.monotonic() - self.start
+        eta = elapsed / self.done * (self.total - self.done)
+        ttg = result.get('time_to_goal_s')
+        outcome = (f'reached in {ttg:.2f} s' if result.get('success') else
+                   f'not reached (final {result["final_position_error_m"] * 100:.1f} cm, '
+                   f'{result["final_orientation_error_rad"]:.2f} rad)')
+        self.stream.write(f'[{self.name}] trial {self.done}/{self.total} {label}: {outcome} | '
+                          f'elapsed {self.clock(elapsed)} ETA {self.clock(eta)}\n')
+        self.stream.flush()
+
+
+def classify_failure(rec, result):
+    """Name the failure mode of an unsuccessful trial (None on success).
+
+    :param rec: :class:`TrialRecord`
+    :param result: its metrics
+    """
+    if result['success']:
+        return None
+    s = rec.series
+    ok_pos = s['pos_err'] < 0.01
+    ok_ori = s['ori_err'] < 0.1
+    if np.any(ok_pos & ok_ori):
+        return 'reached_not_held'
+    if np.any(ok_pos):
+        return 'position_only'
+    if s['pos_err'][-1] > s['pos_err'][0] + 0.02:
+        return 'moved_away'
+    return 'timeout_approaching' if s['pos_err'][-1] < 0.5 * s['pos_err'][0] else 'stalled'
+
+
+def camera_for(experiment, goal, mobile):
+    """Camera keyword arguments for the snapshots of a trial.
+
+    :param experiment: experiment name
+    :param goal: the trial's goal
+    :param mobile: mobile base
+    """
+    if not mobile:
+        return {'target': [0.3, 0.05, 0.35], 'distance': 1.5, 'yaw': 50.0, 'pitch': -22.0}
+    gx, gy = goal.position[0], goal.position[1]
+    dist = math.hypot(gx, gy)
+    # Wide fixed view over start and goal, so the base's travel is visible (figures 8-9).
+    return {'target': [gx / 2.0, gy / 2.0, 0.3], 'distance': max(2.6, 1.1 * dist + 1.2),
+            'yaw': math.degrees(math.atan2(gy, gx)) - 60.0, 'pitch': -35.0}
+
+
+def trial_entry(experiment, goal, result):
+    """The ``results.json`` entry of one trial.
+
+    :param experiment: experiment name
+    :param goal: :class:`Goal`
+    :param result: metrics of the trial
+    """
+    entry = {'experiment': experiment, 'goal': goal.name,
+             'goal_position': list(goal.position), 'goal_orientation': list(goal.orientation),
+             'pushes': [p.to_dict() for p in goal.pushes]}
+    if goal.pushes:
+        entry['push_force_n'] = max(p.magnitude for p in goal.pushes)
+        entry['push_direction'] = ('down' if goal.pushes[0].force[2] < 0
+                                   and abs(goal.pushes[0].force[2]) >= max(
+                                       abs(goal.pushes[0].force[0]),
+                                       abs(goal.pushes[0].force[1])) else 'lateral')
+    entry.update(result)
+    return entry
+
+
+def decimate(rec, every=5):
+    """Thin a record's per-step series (keeps memory low across many trials; plots only).
+
+    :param rec: :class:`TrialRecord`
+    :param every: keep one sample in ``every``
+    """
+    rec.series = {k: v[::every] for k, v in rec.series.items()}
+    return rec
+
+
+def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, modes=None,
+                   ros=False, timeout=None, snapshots=True, max_goals=None, overrides=None,
+                   command=None, stream=None, runner_factory=None):
+    """Run an experiment and write its outputs.
+
+    :param name: ``compare``, ``push`` or ``mobile``
+    :param config: config file or ``fixed``/``mobile`` (default: the experiment's)
+    :param goals_file: YAML goal file replacing the built-in set
+    :param out_dir: output folder (default ``results/<name>``)
+    :param seed: base seed (goal set and planner/controller noise)
+    :param modes: modes to run (default: the experiment's)
+    :param ros: run the trials over the three-node ROS stack instead of the lock-step runner
+    :param timeout: per-trial timeout override, sim s
+    :param snapshots: render snapshot strips
+    :param max_goals: use only the first N goals (quick runs)
+    :param overrides: ``{node: {param: value}}`` on top of the experiment's overrides
+    :param command: the command line recorded in the report
+    :param stream: progress output (default stderr)
+    :param runner_factory: ``f(config, mode, overrides, seed)`` (tests; default lock-step/ROS)
+    :returns: the ``results.json`` content as a dict
+    """
+    if name not in EXPERIMENTS:
+        raise ValueError(f'unknown experiment "{name}"; choose from '
+                         f'{", ".join(sorted(EXPERIMENTS))}')
+    exp = EXPERIMENTS[name]
+    config = config or exp.config
+    modes = tuple(modes or exp.modes)
+    timeout = float(timeout or exp.timeout)
+    merged = {k: dict(v) for k, v in exp.overrides.items()}
+    for node, params in (overrides or {}).items():
+        merged.setdefault(node, {}).update(params)
+    if goals_file:
+        goal_list = goals_mod.load_goals(goals_file)
+        if exp.expand is not None:
+            goal_list = exp.expand(goal_list)
+        snap_idx = _push_snapshot_index(goal_list) if name == 'push' else exp.snapshot_trials
+    else:
+        goal_list = exp.make_goals(seed)
+        snap_idx = _push_snapshot_index(goal_list) if name == 'push' else exp.snapshot_trials
+    if max_goals:
+        goal_list = goal_list[:max_goals]
+        if name == 'push':
+            snap_idx = _push_snapshot_index(goal_list)
+    out = Path(out_dir or Path('results') / name)
+    out.mkdir(parents=True, exist_ok=True)
+
+    if runner_factory is None:
+        if ros:
+            from .ros_runner import RosRunner
+
+            def runner_factory(cfg, mode, ovr, sd):
+                return RosRunner(cfg, mode, ovr, sd)
+        else:
+            from .lockstep import LockstepRunner
+
+            def runner_factory(cfg, mode, ovr, sd):
+                return LockstepRunner(cfg, mode, ovr, sd)
+    runners = {m: runner_factory(config, m, merged, seed) for m in modes}
+    mobile = any(getattr(r, 'mobile', False) for r in runners.values())
+
+    progress = Progress(len(goal_list) * len(modes), name, stream)
+    trials, records = [], {m: [] for m in modes}
+    strips = []
+    index = 0
+    try:
+        for gi, goal in enumerate(goal_list):
+            for mode in modes:
+                label = f'{mode} {goal.name}'
+                progress.begin(index, label)
+                snap_dir = None
+                if snapshots and gi in snap_idx:
+                    snap_dir = out / 'snapshots' / 'frames' / f'{mode}_{gi}'
+                    if snap_dir.exists():
+                        shutil.rmtree(snap_dir)
+                rec = runners[mode].run(goal, timeout=timeout, trial_index=gi,
+                                        settle=exp.settle,
+                                        snapshot_every=exp.snapshot_every if snap_dir else None,
+                                        snapshot_dir=snap_dir,
+                                        camera=camera_for(name, goal, mobile))
+                result = rec.metrics()
+                result['failure'] = classify_failure(rec, result)
+                result['trial_wall_s'] = rec.info.get('wall_s')
+                rec.result = result
+                entry = trial_entry(name, goal, result)
+                trials.append(entry)
+                progress.end(index, label, result)
+                if snap_dir is not None and rec.snapshots:
+                    strips.append(_write_strip(out, name, mode, gi, goal, rec))
+                records[mode].append(decimate(rec))
+                index += 1
+    finally:
+        for r in runners.values():
+            close = getattr(r, 'close', None)
+            if close:
+                close()
+
+    summary = rp.make_summary(trials, records)
+    meta = {'command': command, 'config': str(config), 'goals_file': goals_file,
+            'seed': seed, 'modes': list(modes), 'timeout_s': timeout, 'ros': bool(ros),
+            'overrides': merged, 'commit': rp.git_commit(), 'machine': rp.machine_info(),
+            'runner': 'ros' if ros else 'lockstep',
+            'rates_hz': _rates(runners)}
+    rp.write_results(out, name, trials, summary, meta)
+    figures = _write_plots(out, name, records, trials)
+    _write_report(out, exp, trials, summary, meta, figures, strips)
+    return {'trials': trials, 'summary': summary, 'meta': meta, 'figures': figures,
+            'strips': strips}
+
+
+def _rates(runners):
+    """Rates of the components as run, Hz."""
+    for r in runners.values():
+        sim = getattr(r, 'sim_cfg', None)
+        if sim is not None:
+            return {'physics': sim.physics_rate, 'planner': r.planner_cfg.rate,
+                    'controller': r.ctrl_cfg.rate}
+    return {}
+
+
+def _write_strip(out, name, mode, gi, goal, rec):
+    """Pick 5 snapshots of a trial, copy them next to the report and compose a strip."""
+    frames = rp.pick_frames(rec.snapshots, rec, n=5)
+    folder = out / 'snapshots'
+    kept = []
+    for i, (t, png, cap) in enumerate(frames):
+        dst = folder / f'{name}_{mode}_{gi}_{i + 1}.png'
+        shutil.copyfile(png, dst)
+        kept.append((t, str(dst), cap))
+    title = FIGURES.get((name, mode), f'{name} {mode}')
+    ok = rec.result.get('success')
+    title = f'{title}: {goal.name} ({"reached" if ok else "not reached"})'
+    strip = folder / f'{name}_{mode}_{gi}_strip.png'
+    rp.snapshot_strip(kept, strip, title)
+    shutil.rmtree(Path(frames[0][1]).parent, ignore_errors=True)
+    return {'mode': mode, 'goal': goal.name, 'strip': str(strip), 'frames': kept,
+            'title': title}
+
+
+def _write_plots(out, name, records, trials):
+    """The experiment's PNG plots; returns ``{key: path}``."""
+    figs = {}
+    modes = [m for m in records if records[m]]
+    if not modes:
+        return figs
+    if name == 'compare':
+        first = [records[m][0] for m in modes]
+        figs['errors_first'] = rp.plot_errors(
+            first, out / 'ee_error_first_goal.png',
+            f'EE error vs time, goal {first[0].goal.name}, both modes', show_deviation=True)
+        figs['errors_all'] = rp.plot_errors(
+            [r for m in modes for r in records[m]], out / 'ee_error_all_goals.png',
+            'EE error vs time, all goals (blue: hierarchical, red: single-level)')
+    elif name == 'push':
+        idx = _push_snapshot_index([r.goal for r in records[modes[0]]])[0]
+        chosen = [records[m][idx] for m in modes if idx < len(records[m])]
+        figs['errors_push'] = rp.plot_errors(
+            chosen, out / 'ee_error_push.png',
+            f'EE error vs time with a push ({chosen[0].goal.name}), both modes',
+            show_deviation=True)
+        for direction in ('down', 'lateral'):
+            sel = [r for m in modes for r in records[m]
+                   if direction in r.goal.name.split('/')[-1]]
+            if sel:
+                figs[f'errors_{direction}'] = rp.plot_errors(
+                    sel, out / f'ee_error_push_{direction}_all.png',
+                    f'EE error vs time, all {direction} pushes', show_deviation=True)
+        figs['push_summary'] = plot_push_summary(trials, out / 'push_success.png')
+    elif name == 'mobile':
+        recs = [r for m in modes for r in records[m]]
+        figs['base_path'] = rp.plot_base_paths(recs, out / 'base_path.png',
+                                               'Mobile base: top view')
+        figs['errors_all'] = rp.plot_errors(recs, out / 'ee_error_all_goals.png',
+                                            'EE error vs time, mobile goals')
+    figs['compute'] = rp.plot_compute(records, out / 'compute_hist.png',
+                                      f'{name}: per-action compute time')
+    return {k: str(v) for k, v in figs.items()}
+
+
+def plot_push_summary(trials, path):
+    """Bar chart: success and max deviation per push magnitude and mode.
+
+    :param trials: trial entries
+    :param path: PNG path
+    """
+    plt = rp._pyplot()
+    pushed = [t for t in trials if t.get('pushes')]
+    labels = sorted({(t['push_direction'], t['push_force_n']) for t in pushed})
+    modes = [m for m in ('single_level', 'hierarchical') if any(t['mode'] == m for t in pushed)]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    x = np.arange(len(labels))
+    w = 0.8 / max(len(modes), 1)
+    for j, mode in enumerate(modes):
+        rate, dev = [], []
+        for lab in labels:
+            sel = [t for t in pushed if t['mode'] == mode
+                   and (t['push_direction'], t['push_force_n']) == lab]
+            rate.append(100.0 * np.mean([t['success'] for t in sel]) if sel else 0.0)
+            dev.append(100.0 * np.max([t['max_deviation_m'] for t in sel]) if sel else 0.0)
+        axes[0].bar(x + j * w, rate, w, color=rp.MODE_COLORS[mode], label=rp.MODE_LABELS[mode])
+        axes[1].bar(x + j * w, dev, w, color=rp.MODE_COLORS[mode])
+    names = [f'{d}\n{f:.0f} N' for d, f in labels]
+    for ax in axes:
+        ax.set_xticks(x + 0.4 - w / 2)
+        ax.set_xticklabels(names, fontsize=8)
+        ax.grid(True, axis='y', alpha=0.3)
+    axes[0].set_ylabel('reached the goal after the push [%]')
+    axes[1].set_ylabel('max EE distance to reference [cm]')
+    axes[1].set_yscale('log')
+    axes[0].legend(fontsize=7)
+    fig.suptitle('Push recovery (0.2 s pushes on panda_hand)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# report.md
+
+def _mode_rows(summary, modes):
+    """Common per-mode rows: success, time to goal, errors, compute, effort."""
+    f = rp.fmt
+    rows = []
+
+    def get(m, *keys):
+        d = summary.get(m, {})
+        for k in keys:
+            d = (d or {}).get(k) if isinstance(d, dict) else None
+        return d
+
+    rows.append(['success (< 1 cm, < 0.1 rad held 0.25 s)']
+                + [rp.pct(get(m, 'successes'), get(m, 'trials')) for m in modes])
+    rows.append(['time to goal, median [min-max] (successful trials)']
+                + [f'{f(get(m, "time_to_goal_s", "median"), "s")} '
+                   f'[{f(get(m, "time_to_goal_s", "min"))}-{f(get(m, "time_to_goal_s", "max"))}]'
+                   for m in modes])
+    rows.append(['final position error, median']
+                + [f(get(m, 'final_position_error_m', 'median'), 'm') for m in modes])
+    rows.append(['final orientation error, median']
+                + [f(get(m, 'final_orientation_error_rad', 'median'), 'rad') for m in modes])
+    rows.append(['per-action compute, median (p95) wall']
+                + [f'{f(get(m, "compute_ms", "median"), "ms")} '
+                   f'({f(get(m, "compute_ms", "p95"), "ms")})' for m in modes])
+    rows.append(['action interval (sim time)']
+                + [f(get(m, 'action_interval_ms', 'median'), 'ms') for m in modes])
+    rows.append(['achievable interval, median max(period, compute)']
+                + [f(get(m, 'achievable_interval_ms', 'median'), 'ms') for m in modes])
+    rows.append(['EE path length, median']
+                + [f(get(m, 'path_length_m', 'median'), 'm') for m in modes])
+    rows.append(['torque RMS, median']
+                + [f(get(m, 'torque_rms', 'median'), 'N m') for m in modes])
+    rows.append(['max EE distance to reference, median']
+                + [f(get(m, 'max_deviation_m', 'median'), 'm') for m in modes])
+    return rows
+
+
+def _trial_rows(trials):
+    """One row per trial."""
+    f = rp.fmt
+    rows = []
+    for t in trials:
+        rows.append([t['goal'], t['mode'], 'yes' if t['success'] else 'no',
+                     f(t['time_to_goal_s'], 's'),
+                     f(t['final_position_error_m'] * 100.0, 'cm'),
+                     f(t['final_orientation_error_rad'], 'rad'),
+                     f(t['max_deviation_m'] * 100.0, 'cm'),
+                     f(t.get('recovery_time_s'), 's') if t.get('pushes') else '-',
+                     f(t['path_length_m'], 'm'), f(t['torque_rms'], 'N m'),
+                     f(t['compute_ms_median'], 'ms'), t.get('failure') or '-'])
+    return rows
+
+
+def _write_report(out, exp, trials, summary, meta, figures, strips):
+    """Write ``report.md`` for one experiment."""
+    f = rp.fmt
+    modes = [m for m in ('single_level', 'hierarchical') if m in summary]
+    lines = [f'# Experiment `{exp.name}`', '', exp.description + '.', '']
+    lines += [f'- Command: `{meta.get("command") or "hmppi experiment " + exp.name}`',
+              f'- Runner: {meta["runner"]} (sim time; physics {meta["rates_hz"].get("physics")} '
+              f'Hz, planner {meta["rates_hz"].get("planner")} Hz, controller '
+              f'{meta["rates_hz"].get("controller")} Hz), config `{meta["config"]}`, '
+              f'seed {meta["seed"]}, timeout {meta["timeout_s"]} s, commit '
+              f'`{meta.get("commit")}`',
+              f'- Goals: {meta.get("goals_file") or "built-in seeded set"}; '
+              f'{len({t["goal"] for t in trials})} goals x {len(modes)} modes = {len(trials)} '
+              'trials',
+              f'- Machine: {_machine_text(meta["machine"])}. Wall-clock compute times are '
+              'pessimistic on this shared 2-core CPU (other jobs run beside it); sim-time '
+              'results are not affected.',
+              '']
+    if exp.name == 'compare':
+        lines += _compare_section(summary, modes)
+    elif exp.name == 'push':
+        lines += _push_section(trials, summary, modes)
+    elif exp.name == 'mobile':
+        lines += _mobile_section(summary, modes)
+    lines += ['', '## Per mode', '', rp.md_table(['metric'] + modes, _mode_rows(summary, modes)),
+              '']
+    lines += ['## Figures', '']
+    for key, path in figures.items():
+        rel = Path(path).relative_to(out)
+        lines += [f'![{key}]({rel})', '']
+    for s in strips:
+        rel = Path(s['strip']).relative_to(out)
+        lines += [f'### {s["title"]}', '', f'![{s["mode"]} {s["goal"]}]({rel})', '',
+                  'Frames: ' + ', '.join(f'[{Path(p).name}]({Path(p).relative_to(out)}) '
+                                         f't = {t:.2f} s{" " + c if c else ""}'
+                                         for t, p, c in s['frames']), '']
+    lines += ['## Trials', '',
+              rp.md_table(['goal', 'mode', 'reached', 'time to goal', 'final pos err',
+                           'final ori err', 'max dev. from ref', 'recovery', 'EE path',
+                           'torque RMS', 'compute median', 'failure'], _trial_rows(trials)),
+              '']
+    failures = [t for t in trials if not t['success']]
+    if failures:
+        kinds = {}
+        for t in failures:
+            kinds.setdefault((t['mode'], t.get('failure')), []).append(t['goal'])
+        lines += ['## Failures', '']
+        lines += [f'- {m}: {k} x{len(v)} ({", ".join(v[:8])}{" ..." if len(v) > 8 else ""})'
+                  for (m, k), v in sorted(kinds.items(), key=lambda kv: str(kv[0]))]
+        lines += ['', 'reached_not_held: within tolerance but not for 0.25 s; position_only: '
+                  'position reached, orientation not; moved_away: ended farther than it '
+                  'started; timeout_approaching: still converging at the timeout; stalled: '
+                  'stopped short.', '']
+    lines += ['## Definitions', '',
+              '- Reached: position error < 0.01 m and orientation error < 0.1 rad held for '
+              '0.25 s of sim time; time to goal = sim time from the goal\'s arrival to the '
+              'start of that hold (with pushes: a hold that starts after the last push).',
+              '- Per-action compute: wall time to produce one torque command: one planner '
+              'iteration (single-level) or one controller iteration (hierarchical), plus the '
+              'computed-torque law.',
+              '- Action interval: sim time between torque updates (the command period, torque '
+              'held in between). Achievable interval: max(command period, compute) per action, '
+              'what a real-time stack on this CPU could publish at.',
+              '- Max deviation / recovery: EE distance between the hand and the hand of the '
+              'reference in force (the planner\'s latest mean rollout, sampled at the same '
+              'time); recovery = from the push start until that distance stays < 1 cm for '
+              '0.1 s after the push ended.', '']
+    (out / 'report.md').write_text('\n'.join(lines))
+    return out / 'report.md'
+
+
+def _machine_text(m):
+    """One line about the machine the timings come from."""
+    load = m.get('load_average')
+    return (f'{m.get("cpus")} CPUs ({m.get("machine")}), Python {m.get("python")}, torch '
+            f'{m.get("torch")} with {m.get("torch_threads")} thread(s)'
+            + (f', load average {load[0]:.2f} at the end' if load else ''))
+
+
+def _compare_section(summary, modes):
+    """The report's section IV-B table next to ours."""
+    f = rp.fmt
+    s = summary.get('single_level', {})
+    h = summary.get('hierarchical', {})
+    r = summary.get('ratios_single_over_hierarchical', {})
+    R = rp.REPORT
+
+    def med(d, k):
+        return (d.get(k) or {}).get('median')
+
+    def exact(x, unit):
+        # The report's numbers as printed there (two decimals).
+        return f'{x:.2f} {unit}'
+
+    rows = [
+        ['per-action compute time', exact(R['single_level_compute_ms'], 'ms'), 'n/a',
+         f(med(s, 'compute_ms'), 'ms'), f(med(h, 'compute_ms'), 'ms')],
+        ['action publish interval', exact(R['single_level_compute_ms'], 'ms'),
+         exact(R['hierarchical_action_interval_ms'], 'ms'),
+         f(med(s, 'action_interval_ms'), 'ms'), f(med(h, 'action_interval_ms'), 'ms')],
+        ['interval ratio single / hierarchical', exact(R['interval_ratio'], 'x'), '',
+         f(r.get('action_interval'), 'x'), ''],
+        ['achievable interval max(period, compute) ratio', '', '',
+         f(r.get('achievable_interval'), 'x'), ''],
+        ['per-action compute ratio single / hierarchical', '', '',
+         f(r.get('compute_per_action'), 'x'), ''],
+        ['time to goal (median)', exact(R['single_level_time_to_goal_s'], 's'),
+         exact(R['hierarchical_time_to_goal_s'], 's'), f(med(s, 'time_to_goal_s'), 's'),
+         f(med(h, 'time_to_goal_s'), 's')],
+        ['success', '1 goal, reached', '1 goal, reached',
+         rp.pct(s.get('successes'), s.get('trials')),
+         rp.pct(h.get('successes'), h.get('trials'))],
+    ]
+    return ['## Report (section IV-B) vs ours', '',
+            rp.md_table(['', 'report: STORM single-level', 'report: hierarchical',
+                         'ours: single-level', 'ours: hierarchical'], rows), '',
+            'The report ran one goal with gravity off on an RTX 3090 Ti; ours run the built-in '
+            'goals with gravity on, CPU only, in lock-step on sim time.', '']
+
+
+def _push_section(trials, summary, modes):
+    """Push results per magnitude and the report's qualitative outcome."""
+    f = rp.fmt
+    pushed = [t for t in trials if t.get('pushes')]
+    keys = sorted({(t['push_direction'], t['push_force_n']) for t in pushed})
+    rows = []
+    for d, force in keys:
+        row = [f'{d} {force:.0f} N x 0.2 s']
+        for m in modes:
+            sel = [t for t in pushed if t['mode'] == m and t['push_direction'] == d
+                   and t['push_force_n'] == force]
+            rec = [t['recovery_time_s'] for t in sel if t.get('recovery_time_s') is not None]
+            row.append(f'{rp.pct(sum(t["success"] for t in sel), len(sel))}, max dev '
+                       f'{f(max(t["max_deviation_m"] for t in sel) * 100, "cm")}, recovery '
+                       f'{f(float(np.median(rec)) if rec else None, "s")}')
+        rows.append(row)
+    upto40 = {m: [t for t in pushed if t['mode'] == m and t['push_force_n'] <= 40.0]
+              for m in modes}
+    rows.append(['all pushes <= 40 N: reached']
+                + [rp.pct(sum(t['success'] for t in upto40[m]), len(upto40[m])) for m in modes])
+    return ['## Report (section IV-C) vs ours', '',
+            rp.md_table(['', 'report'] + [f'ours: {m}' for m in modes],
+                        [['downward push on the hand during the motion',
+                          'STORM falls and cannot recover; hierarchical recovers and reaches '
+                          'the goal'] + ['see below'] * len(modes)]), '',
+            rp.md_table(['push'] + modes, rows), '']
+
+
+def _mobile_section(summary, modes):
+    """Mobile results next to the report's qualitative outcome."""
+    f = rp.fmt
+    rows = []
+    for m in modes:
+        s = summary[m]
+        rows.append([m, rp.pct(s['successes'], s['trials']),
+                     f((s.get('time_to_goal_s') or {}).get('median'), 's'),
+                     f((s.get('base_path_length_m') or {}).get('median'), 'm'),
+                     f((s.get('goal_distance_m') or {}).get('median'), 'm')])
+    return ['## Report (section IV-D) vs ours', '',
+            'Report: the mobile base turns and drives while the arm moves and reaches goals '
+            'out of the arm\'s reach (figures 8-9, no numbers).', '',
+            rp.md_table(['mode', 'reached', 'time to goal (median)', 'base path (median)',
+                         'goal distance from start hand (median)'], rows), '']
