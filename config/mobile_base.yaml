@@ -50,7 +50,7 @@ hmppi_controller:
     arm_mount: [0.0, 0.0, 0.34]   # m
     temperature: 0.2          # lambda
     noise_std: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0]   # rad/s^2, joint-acceleration noise
-    base_noise_std: [0.2, 0.2, 0.3]   # m/s, m/s, rad/s
+    base_noise_std: [0.05, 0.05, 0.1]   # m/s, m/s, rad/s (a jerky base shakes the arm)
     max_acceleration: 10.0    # rad/s^2
     costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
     energy:
@@ -58,5 +58,5 @@ hmppi_controller:
       progress_weight: 1.0    # c_q, phi = arc length to go (small: never outrun the planner)
       velocity_weight: 2.0    # ||qd - qd_ref||^2, damps the return after a push
       path_smoothing: 0.02    # rad, c_p quadratic within this distance of the path
-    desired_blend: 0.2        # beta: measured share of eq. 1's desired state per step
+    desired_blend: 1.0        # beta: measured share of eq. 1's desired state (1: PD idles)
     desired_max_error: 0.05   # rad, cap on |q_des - q|

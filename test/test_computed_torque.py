@@ -123,3 +123,45 @@ def test_stable_gains_make_the_held_pd_converge_where_nominal_diverges():
     assert not np.isfinite(final_nominal) or final_nominal > 1.0, 'nominal gains must diverge'
     peak, final = zoh_peak_error(kp[i], kd[i], M_DIAG[i], period)
     assert peak <= 0.3 + 1e-12 and final < 1e-3
+
+
+def zoh_run(law, m, q0, qd0, period, steps, pd_idle):
+    """Hold eq. 1 torques for ``period`` on the constant-M plant, exact sub-stepping.
+
+    :param pd_idle: True: the desired state is the measurement (the controller's default);
+        False: a fixed desired state (the PD part acts)
+    """
+    q, qd = np.array(q0, float), np.array(qd0, float)
+    q_des = q.copy()
+    sub = 10
+    h = period / sub
+    m_inv = np.linalg.inv(m)
+    peak = 0.0
+    for _ in range(steps):
+        target = (q, qd) if pd_idle else (q_des, np.zeros(7))
+        tau = law.torque(q, qd, target[0], target[1], np.zeros(7))
+        for _ in range(sub):
+            qd = qd + h * (m_inv @ tau)
+            q = q + h * qd
+        peak = max(peak, float(np.abs(qd).max()))
+    return peak
+
+
+def test_per_joint_cap_misses_coupled_low_inertia_mode():
+    # Joints 1 and 3 with aligned axes (Panda joint 2 near 0): large M_11, M_33, but their
+    # counter-rotation only moves link 2, so that mode's inertia is tiny.
+    cfg = ControllerConfig()
+    period = 1.0 / cfg.rate
+    m = np.diag(M_DIAG).copy()
+    m[0, 0] = m[2, 2] = 0.5
+    m[0, 2] = m[2, 0] = 0.5 - 0.005          # counter-rotation inertia 2 * 0.005 kg m^2
+    kp, kd = stable_gains(cfg.kp, cfg.kd, np.diag(m), period, cfg.gain_margin)
+    assert kd[0] == cfg.kd[0] and kd[2] == cfg.kd[2], 'the diagonal cap lets joints 1, 3 pass'
+    law = ComputedTorque(ConstantModel(m), kp, kd, tau_max=[1e9] * 7)
+    q0 = np.zeros(7)
+    qd0 = np.zeros(7)
+    qd0[0], qd0[2] = 1e-3, -1e-3               # a tiny seed of the mode
+    # Torque-space PD on a fixed desired state: the mode grows (Kd dt / m_mode ~ 10 >> 1).
+    assert zoh_run(law, m, q0, qd0, period, 40, pd_idle=False) > 1.0
+    # Desired state = measurement (desired_blend = 1): the PD part idles and nothing grows.
+    assert zoh_run(law, m, q0, qd0, period, 40, pd_idle=True) <= 1e-3 + 1e-12

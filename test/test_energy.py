@@ -233,8 +233,22 @@ def test_closed_loop_tracks_reaches_end_and_recovers_from_displacement():
                   + 1e-6)
 
 
+def test_default_desired_state_is_the_measurement():
+    # beta = 1: eq. 1's PD part idles at every command (see EnergyController).
+    ctrl = EnergyController(ControllerConfig())
+    ctrl.set_reference(curved_reference())
+    q, qd = READY.copy(), np.zeros(7)
+    for k in range(5):
+        cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=k / RATE))
+        np.testing.assert_array_equal(cmd.q_des, q)
+        np.testing.assert_array_equal(cmd.qd_des, qd)
+        qd = qd + cmd.qdd / RATE
+        q = q + qd / RATE + 0.001
+
+
 def test_desired_state_follows_integration_and_is_capped():
     cfg = ControllerConfig()
+    cfg.desired_blend = 0.2
     ctrl = EnergyController(cfg)
     ref = curved_reference()
     ctrl.set_reference(ref)

@@ -276,8 +276,9 @@ class ControllerConfig:
                             length=7)
     step_size_mean: float = param(0.8, 'alpha_mu, blend of the new mean', lo=0.0, hi=1.0)
     max_acceleration: float = param(10.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
-    base_noise_std: list = param([0.2, 0.2, 0.3], 'std of base velocity noise vx, vy, w',
-                                 'm/s, m/s, rad/s', lo=0.0, length=3)
+    base_noise_std: list = param([0.05, 0.05, 0.1], 'std of base velocity noise vx, vy, w '
+                                 '(small: a jerky base shakes the arm, whose model has no base '
+                                 'motion)', 'm/s, m/s, rad/s', lo=0.0, length=3)
     base_max_velocity: list = param([0.5, 0.5, 1.57], 'base limits vx, vy, w',
                                     'm/s, m/s, rad/s', lo=0.0, length=3)
     arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
@@ -296,8 +297,11 @@ class ControllerConfig:
                      'N*m*s/rad', lo=0.0, length=7)
     gain_margin: float = param(0.3, 'largest Kd*dt/M_ii allowed at the command period',
                                lo=0.01, hi=1.0)
-    desired_blend: float = param(0.2, 'beta, share of the measured state blended into the '
-                                 'integrated desired state of eq. 1 each step', lo=0.0, hi=1.0)
+    desired_blend: float = param(1.0, 'beta, share of the measured state blended into the '
+                                 'integrated desired state of eq. 1 each step (1: the desired '
+                                 'state is the measurement, so the PD part idles; below 1 the '
+                                 'torque-space PD destabilises coupled low-inertia modes at 200 '
+                                 'Hz)', lo=0.0, hi=1.0)
     desired_max_error: float = param(0.05, 'cap on |q_des - q| so the PD part of eq. 1 stays '
                                      'bounded after a push', 'rad', lo=0.0)
     reference_timeout: float = param(0.5, 'hold when the reference is older than this', 's',

@@ -274,18 +274,24 @@ class EnergyController:
     mean, ``mu <- (1 - alpha_mu) mu + alpha_mu sum_k w_k u_k``. The first action is the
     command; the mean is then shifted by the time that passes until the next step.
 
-    Desired state of eq. 1 (``q_des``, ``qd_des``, valid at the state's time): integrated from
-    the previous desired state with the previous ``qdd`` over the elapsed time (exact for a
+    Desired state of eq. 1 (``q_des``, ``qd_des``, valid at the state's time): the previous
+    desired state integrated with the previous ``qdd`` over the elapsed time (exact for a
     zero-order hold), blended towards the measurement by ``beta = desired_blend``
     (``x_des <- (1 - beta) x_des + beta x``, STORM's state filter) and kept within
-    ``desired_max_error`` of the measured position. With a perfect model the robot follows the
-    integrated state and the PD part idles; with model error it pulls the arm along the
-    commanded motion instead of letting it drift; after a push the cap bounds the PD torque and
-    the blend lets the desired state follow the arm within ``~1 / (beta rate)`` seconds, so
-    the push is yielded to and the energy cost, not a stiff spring, brings the arm back.
-    Integrating from the measurement alone would make the PD error zero at every command and
-    the PD part useless under a 200 Hz zero-order hold. A sim or joint interface that refreshes
-    the PD part faster can extrapolate ``q_des + qd_des s + qdd s^2 / 2``.
+    ``desired_max_error`` of the measured position.
+
+    The default is ``beta = 1``: the desired state *is* the measurement, so at every command
+    the PD part of eq. 1 is zero and the torque is ``M qdd + C qd + g``; all feedback is the
+    MPPI's, in acceleration space, where the mass matrix cannot destabilise it. Measured in
+    PyBullet (lock-step, 1 kHz physics, torques held for the 5 ms command period): with
+    ``beta = 0.2`` the torque-space PD (Kd = 20 N m s/rad on joints 1 and 3, within
+    :func:`~hmppi_ros.core.computed_torque.stable_gains`' per-joint cap Kd dt / M_ii) made
+    joints 1 and 3 counter-rotate at 12 rad/s with saturated torques as joint 2 neared 0:
+    there the two axes align and the counter-rotation mode has a tiny inertia that the
+    diagonal M_ii do not show. With ``beta = 1`` the same trial reaches the goal. ``beta < 1``
+    makes the PD pull the arm along the commanded motion (useful against model error), but
+    needs gains that are stable for every mode at the command period. A sim or joint interface
+    that refreshes the PD faster than the command can use ``q_des + qd_des s + qdd s^2 / 2``.
 
     :param cfg: :class:`~hmppi_ros.core.config.ControllerConfig`
     """
