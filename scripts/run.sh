@@ -131,8 +131,8 @@ cleanup() {
   # Shared memory of participants that died without cleaning up (live ones are kept).
   fastdds shm clean >/dev/null 2>&1 || true
 }
-trap 'cleanup; exit 130' INT
-trap 'cleanup; exit 143' TERM
+trap 'echo; echo "[run] interrupted: stopping the nodes" >&2; cleanup; exit 130' INT
+trap 'echo "[run] terminated: stopping the nodes" >&2; cleanup; exit 143' TERM
 trap cleanup EXIT
 
 start() {
