@@ -34,7 +34,7 @@ hmppi_planner:
       weight: 0.3             # damps null-space drift of the near-greedy update
     base_goal:
       weight: 30.0            # phi, 1/m
-      standoff: 0.55          # m, panda_link0 to goal, horizontal
+      standoff: 0.3           # m, goal this far ahead of panda_link0 along the base heading
     coordination:
       reach: 0.75             # m
       base_effort_weight: 10.0

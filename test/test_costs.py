@@ -84,15 +84,16 @@ def test_equilibrium_cost_by_hand():
 
 
 def test_base_goal_cost_by_hand_with_standoff_and_mount():
-    term = BaseGoalCost(BaseGoalCostConfig(weight=30.0, standoff=0.55),
+    term = BaseGoalCost(BaseGoalCostConfig(weight=30.0, standoff=0.3),
                         ctx(True, arm_mount=(0.1, 0.0, 0.34)))
     term.set_goal(torch.tensor([1.0, 0.0, 0.5], dtype=F64), torch.eye(3, dtype=F64))
-    base = torch.tensor([[[0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 2], [0.7, 0.0, 0.0]]],
+    base = torch.tensor([[[0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 2], [0.6, 0.0, 0.0]]],
                         dtype=F64)
     c = term(rollout(h=3, base=base, base_vel=torch.zeros_like(base)))
-    # Arm base at (0.1, 0), (0, 0.1), (0.8, 0): distances 0.9, sqrt(1.01), 0.2 (< standoff).
-    np.testing.assert_allclose(c.numpy(), [[30 * 0.35, 30 * (math.sqrt(1.01) - 0.55), 0.0]],
-                               rtol=1e-12)
+    # Reach point = arm base + 0.3 along the heading: (0.4, 0), (0, 0.4), (1.0, 0) -> distances
+    # to the goal 0.6, sqrt(1 + 0.16) and 0 (facing the goal at the right distance).
+    np.testing.assert_allclose(c.numpy(), [[30 * 0.6, 30 * math.sqrt(1.16), 0.0]],
+                               rtol=1e-12, atol=1e-12)
 
 
 def test_stop_cost_by_hand():

@@ -242,7 +242,7 @@ def test_mobile_base_approaches_far_goal_by_base_motion():
     p.set_goal(goal, [1.0, 0.0, 0.0, 0.0])
     q, qd, base, t = READY.copy(), np.zeros(7), np.zeros(3), 0.0
     errors, bases, postures = [], [], []
-    while t < 4.0:
+    while t < 6.0:
         state = RobotState(q=q, qd=qd, base=base, base_vel=np.zeros(3), time=t)
         errors.append(p.goal_error(state)[0])
         bases.append(base.copy())
@@ -260,7 +260,9 @@ def test_mobile_base_approaches_far_goal_by_base_motion():
     # the arm stays near its equilibrium posture.
     assert np.linalg.norm(bases[20, :2]) > 0.8
     assert max(postures[:15]) < 0.6
-    assert min(errors) < 0.02
+    # Then the arm finishes the reach with the base nearly still.
+    assert min(errors) < 0.01 and errors[-1] < 0.02
+    assert np.linalg.norm(bases[-1, :2] - bases[45, :2]) < 0.05
 
 
 def test_float64_and_auto_device():

@@ -82,12 +82,17 @@ class EquilibriumCostConfig:
 
 @dataclass
 class BaseGoalCostConfig:
-    """Base-to-goal heuristic, eq. 23: phi*||x_base - x_goal|| (mobile only)."""
+    """Base-to-goal heuristic, eq. 23: phi*||x_reach - x_goal|| (mobile only).
+
+    ``x_reach`` is the point ``standoff`` ahead of the arm base along the base heading, so the
+    base comes to a comfortable distance and faces the goal.
+    """
 
     enabled: bool = param(True, 'use this cost term (ignored on a fixed base)')
     weight: float = param(30.0, 'phi', '1/m', lo=0.0)
-    standoff: float = param(0.55, 'horizontal arm-base-to-goal distance the base aims for', 'm',
-                            lo=0.0, hi=2.0)
+    standoff: float = param(0.3, 'how far ahead of the arm base, along the base heading, the '
+                            'goal should end up (horizontal; the ready pose reaches ~0.31 m)',
+                            'm', lo=0.0, hi=2.0)
 
 
 @dataclass
@@ -230,6 +235,8 @@ class PlannerConfig:
                              "STORM's fixed library)", lo=1, hi=64)
     compile: bool = param(False, 'torch.compile the batched forward kinematics (first call '
                           'takes seconds)')
+    split_noise: bool = param(True, 'mobile: a third of the samples perturb only the arm and '
+                              'a third only the base (stops the base random walk)')
     max_acceleration: float = param(5.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
     base_noise_std: list = param([0.3, 0.3, 0.5], 'std of base velocity noise vx, vy, w',
                                  'm/s, m/s, rad/s', lo=0.0, length=3)

@@ -300,12 +300,14 @@ class EquilibriumCost(CostTerm):
 
 @register_cost('base_goal')
 class BaseGoalCost(CostTerm):
-    """Base-to-goal heuristic, eq. 23, with a stand-off (mobile only).
+    """Base-to-goal heuristic, eq. 23, aimed at a reach point (mobile only).
 
-    ``c = phi * relu(||xy_arm - xy_goal|| - standoff)`` where ``xy_arm`` is the horizontal
-    position of ``panda_link0`` (eq. 7's mount composed with the base pose). Eq. 23 pulls the
-    base onto the goal itself, which puts the goal straight above the arm; the stand-off stops
-    the pull where the goal is a comfortable reach away and leaves the rest to the pose cost.
+    ``c = phi * ||xy_arm + standoff * (cos yaw, sin yaw) - xy_goal||``: the point ``standoff``
+    ahead of ``panda_link0`` (eq. 7's mount composed with the base pose) along the base
+    heading is pulled onto the goal, horizontally. Eq. 23 pulls the base onto the goal itself,
+    which would put the goal straight above the arm; aiming a point in front of the arm
+    instead brings the base to a comfortable distance *and* turns it to face the goal, so the
+    arm can stay near its equilibrium posture (the ready pose reaches about 0.31 m ahead).
     """
 
     mobile_only = True
@@ -329,10 +331,12 @@ class BaseGoalCost(CostTerm):
 
         :param rollout: :class:`Rollout` with ``base`` poses
         """
-        x, y = _arm_base_xy(rollout.base, self.mount_xy)
-        dx = x - self.goal_xy[0]
-        dy = y - self.goal_xy[1]
-        return self.weight * torch.relu((dx * dx + dy * dy).sqrt() - self.standoff)
+        base = rollout.base
+        x, y = _arm_base_xy(base, self.mount_xy)
+        yaw = base[..., 2]
+        dx = x + self.standoff * torch.cos(yaw) - self.goal_xy[0]
+        dy = y + self.standoff * torch.sin(yaw) - self.goal_xy[1]
+        return self.weight * (dx * dx + dy * dy).sqrt()
 
 
 @register_cost('stop')

@@ -119,6 +119,14 @@ class StormPlanner:
 
         self.noise = KnotNoise(n_noise, self.horizon, self.n_act, cfg.num_knots, seed=cfg.seed,
                                banks=cfg.noise_banks, scales=cfg.noise_scales, **opts)
+        if self.mobile and cfg.split_noise:
+            # Whole-body samples alone let the base random-walk: the near-greedy pick is made
+            # on the arm's effect, and the winner's base noise rides along unselected. So a
+            # third of the samples perturb only the arm and a third only the base (interleaved
+            # so every std group has all three kinds); the rest perturb both.
+            lib = self.noise.library
+            lib[:, 7:, 0::3] = 0.0
+            lib[:, :7, 1::3] = 0.0
         std = list(cfg.noise_std) + (list(cfg.base_noise_std) if self.mobile else [])
         self.init_std = torch.as_tensor(std, **opts)[:, None].expand(-1, self.horizon)
         bound = [cfg.max_acceleration] * 7 + (list(cfg.base_max_velocity) if self.mobile
