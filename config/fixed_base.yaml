@@ -28,7 +28,7 @@ hmppi_planner:
     horizon: 20               # H
     time_grid: nonuniform     # STORM's grid: dt for half the horizon, then up to max_dt
     dt: 0.02                  # s
-    max_dt: 0.2               # s
+    max_dt: 0.1               # s (STORM: 0.2); 0.8 s look-ahead reaches goals faster
     goal_position: [0.5, 0.2, 0.4]            # m, world
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, joint_limits, stop, velocity]

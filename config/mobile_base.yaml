@@ -29,6 +29,7 @@ hmppi_planner:
     goal_position: [2.0, 0.5, 0.6]            # m, world: outside the arm's reach at start
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination]
+    max_dt: 0.2               # s, 1.3 s look-ahead: the base needs it to approach far goals
     noise_scales: [1.0, 0.3, 0.1]
     velocity:
       weight: 0.3             # damps null-space drift of the near-greedy update

@@ -16,7 +16,7 @@ def grid(kind='nonuniform', horizon=20, dt=0.02, max_dt=0.2, base_ratio=0.5):
 
 
 def test_time_grid_storm_nonuniform():
-    dt = time_grid(PlannerConfig())
+    dt = time_grid(grid())
     assert dt.shape == (20,)
     np.testing.assert_allclose(dt[:11], 0.02)
     np.testing.assert_allclose(dt[10:], np.linspace(0.02, 0.2, 10))
@@ -27,6 +27,7 @@ def test_time_grid_uniform_and_edge_ratios():
     np.testing.assert_allclose(time_grid(grid('uniform', 5, 0.05)), [0.05] * 5)
     np.testing.assert_allclose(time_grid(grid(base_ratio=1.0, horizon=4)), [0.02] * 4)
     np.testing.assert_allclose(time_grid(grid(base_ratio=0.0, horizon=3)), [0.02, 0.11, 0.2])
+    assert time_grid(PlannerConfig()).sum() == pytest.approx(0.8)
     with pytest.raises(ValueError):
         time_grid(grid('bogus'))
 

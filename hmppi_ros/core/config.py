@@ -215,7 +215,8 @@ class PlannerConfig:
     time_grid: str = param('nonuniform', "STORM's grid (dt for base_ratio of H, then up to "
                            'max_dt) or uniform dt', choices=('nonuniform', 'uniform'))
     dt: float = param(0.02, 'first (or every) step of the time grid', 's', lo=1e-4, hi=1.0)
-    max_dt: float = param(0.2, 'last step of the non-uniform grid', 's', lo=1e-4, hi=2.0)
+    max_dt: float = param(0.1, 'last step of the non-uniform grid (STORM: 0.2; 0.1 reaches '
+                          'goals faster here, 0.8 s look-ahead)', 's', lo=1e-4, hi=2.0)
     base_ratio: float = param(0.5, 'fraction of the horizon at dt', lo=0.0, hi=1.0)
     temperature: float = param(0.05, 'beta (= lambda of eq. 18), softmax temperature', lo=1e-9)
     discount: float = param(0.98, 'gamma of eq. 19/27', lo=0.0, hi=1.0)
