@@ -24,10 +24,9 @@ GOOD_GOALS = """
 
 
 def runner(mode='hierarchical', seed=0, config='fixed'):
-    """A lock-step runner with the experiments' overrides (stable PD gains at 200 Hz)."""
+    """A lock-step runner on the shipped config."""
     from hmppi_ros.experiments.lockstep import LockstepRunner
-    from hmppi_ros.experiments.scenarios import STABLE_GAINS
-    return LockstepRunner(config, mode, overrides=STABLE_GAINS, seed=seed)
+    return LockstepRunner(config, mode, seed=seed)
 
 
 def near_goal(dq=(0.15, 0.1, 0.0, 0.15, 0.0, -0.05, 0.0), pushes=()):
@@ -227,3 +226,13 @@ def test_experiment_writes_results_report_and_plots(tmp_path, capsys):
     assert '79.11 ms' in report and '47.97 s' in report and 'hmppi experiment compare' in report
     for png in ('ee_error_first_goal.png', 'compute_hist.png'):
         assert (out / png).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_shipped_example_goal_files_parse():
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / 'goals'
+    files = sorted(root.glob('*.yaml'))
+    assert files
+    for f in files:
+        goals = load_goals(f)
+        assert goals and all(len(g.position) == 3 for g in goals)

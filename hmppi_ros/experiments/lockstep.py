@@ -261,7 +261,7 @@ class LockstepRunner:
         wall0 = time.perf_counter()
         world = self.make_world()
         if snapshot_every and snapshot_dir:
-            add_goal_marker(world, goal.position)
+            add_goal_marker(world, goal.position, radius=0.05 if self.mobile else 0.03)
         self._camera = dict(camera or {})
         try:
             planner = StormPlanner(self.planner_cfg)

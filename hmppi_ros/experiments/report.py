@@ -311,7 +311,7 @@ def plot_base_paths(records, path, title):
 
 
 def pick_frames(snapshots, rec, n=5):
-    """Choose ``n`` snapshots spread over a trial, always including the push and the end.
+    """Choose ``n`` snapshots spread over a trial; with a push: during it and just after it.
 
     :param snapshots: ``[(t, path)]`` rendered during the trial
     :param rec: the :class:`TrialRecord`
@@ -321,21 +321,24 @@ def pick_frames(snapshots, rec, n=5):
     if not snapshots:
         return []
     times = np.asarray([t for t, _ in snapshots])
-    wanted = list(np.linspace(times[0], times[-1], n))
-    captions = {}
-    if rec.push_windows:
+    t0, t1 = float(times[0]), float(times[-1])
+    if rec.push_windows and n >= 4:
         a, b = rec.push_windows[0]
-        # Replace the two frames nearest the push with its start and just after its end.
-        for target, cap in ((a + 0.5 * (b - a), 'during the push'), (b + 0.3, 'after the push')):
-            j = int(np.argmin(np.abs(np.asarray(wanted[1:-1]) - target))) + 1
-            wanted[j] = target
-            captions[j] = cap
+        force = rec.goal.pushes[0].magnitude if getattr(rec.goal, 'pushes', None) else None
+        what = f'during the push ({force:.0f} N)' if force else 'during the push'
+        after = min(b + 0.3, t1)
+        rest = list(np.linspace(after, t1, n - 2))[1:]
+        wanted = [(t0, 'start'), (0.5 * (a + b), what), (after, 'after the push')]
+        wanted += [(w, '') for w in rest[:-1]] + [(t1, 'end')]
+    else:
+        wanted = [(w, '') for w in np.linspace(t0, t1, n)]
+        wanted[0] = (t0, 'start')
+        wanted[-1] = (t1, 'end')
     chosen, used = [], set()
-    for j, w in enumerate(wanted):
+    for w, cap in wanted:
         order = np.argsort(np.abs(times - w))
         i = next((int(i) for i in order if int(i) not in used), int(order[0]))
         used.add(i)
-        cap = captions.get(j, 'start' if j == 0 else ('end' if j == len(wanted) - 1 else ''))
         chosen.append((float(times[i]), snapshots[i][1], cap))
     chosen.sort(key=lambda c: c[0])
     return chosen

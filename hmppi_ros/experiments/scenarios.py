@@ -92,32 +92,24 @@ def _push_snapshot_index(goals):
     return (0,)
 
 
-# The shipped gain_margin (0.3) caps Kd_i dt / M_ii with M's diagonal at the ready pose, but M is
-# strongly coupled: where joints 1 and 3 line up (q2 near 0) its smallest eigenvalue drops ~5x
-# and the 5 ms zero-order hold of the PD part goes unstable there (joints 1 and 3 spin up in
-# opposite directions at +-87 N m; measured spectral radius 2.1 at q2 = -0.23). 0.05 keeps the
-# hold stable over the sampled workspace. Same parameter the controller node reads, so the ROS
-# runs get it too. (Owned by the controller config; see the experiments' report.)
-STABLE_GAINS = {'hmppi_controller': {'gain_margin': 0.05}}
-
 EXPERIMENTS = {
     'compare': Experiment(
         name='compare',
         description='single-level STORM vs hierarchical MPPI on the same fixed-base goals',
         config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
-        make_goals=lambda seed: goals_mod.fixed_goals(10, seed), overrides=STABLE_GAINS),
+        make_goals=lambda seed: goals_mod.fixed_goals(10, seed)),
     'push': Experiment(
         name='push',
         description='pushes on panda_hand during the motion (downward 10-60 N and lateral, '
                     '0.2 s), both modes',
         config='fixed', modes=('single_level', 'hierarchical'), timeout=10.0,
-        make_goals=_push_goals, expand=expand_pushes, overrides=STABLE_GAINS),
+        make_goals=_push_goals, expand=expand_pushes),
     'mobile': Experiment(
         name='mobile',
         description='mobile base: goals 1-3 m away, outside the arm\'s reach from the start',
         config='mobile', modes=('hierarchical',), timeout=30.0,
         make_goals=lambda seed: goals_mod.mobile_goals(5, seed),
-        snapshot_trials=(0, 1), snapshot_every=0.25, overrides=STABLE_GAINS),
+        snapshot_trials=(0, 1), snapshot_every=0.25),
 }
 
 
@@ -201,7 +193,8 @@ def camera_for(experiment, goal, mobile):
     :param mobile: mobile base
     """
     if not mobile:
-        return {'target': [0.3, 0.05, 0.35], 'distance': 1.5, 'yaw': 50.0, 'pitch': -22.0}
+        # Close on the arm and the goal ball, from the front-right like the report's figures.
+        return {'target': [0.28, 0.05, 0.35], 'distance': 1.3, 'yaw': 55.0, 'pitch': -22.0}
     gx, gy = goal.position[0], goal.position[1]
     dist = math.hypot(gx, gy)
     # Wide fixed view over start and goal, so the base's travel is visible (figures 8-9).
