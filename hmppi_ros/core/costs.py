@@ -199,11 +199,6 @@ class VelocityCost(CostTerm):
 SHOULDER_HEIGHT = 0.333
 
 
-def _frames_rows(ee):
-    """Stack the rotation columns of batched frames into ``(3 column j, 3 row i, N)``."""
-    return torch.stack([ee.x, ee.y, ee.z])
-
-
 def _mount_xy(mount):
     """Return the horizontal arm mount offset, or None when it is zero."""
     return None if float(mount[:2].abs().max()) == 0.0 else mount[:2]
@@ -231,8 +226,10 @@ class PoseCost(CostTerm):
     ``c = weight * (zeta * sum_i ||(I - R_g^T R_c)_i|| + xi * ||R_g^T (p_c - p_g)||)``: the
     rotation part is the sum of the three row norms of ``I - R_g^T R_c`` (eq. 20's ``R_a`` is
     ``R_g``), the position part an unsquared Euclidean norm, so the cost is a cone with a sharp
-    minimum that near-greedy sampling can settle into. ``R_g`` is orthogonal, so the position
-    norm equals ``||p_c - p_g||`` and is computed that way.
+    minimum that near-greedy sampling can settle into. Both are evaluated without forming the
+    product: row ``i`` is ``e_i - R_c^T g_i`` and ``R_c`` is orthogonal, so its norm is
+    ``||c_i - g_i||``, the distance between the ``i``-th columns of ``R_c`` and ``R_g``; and
+    ``||R_g^T d|| = ||d||``.
     """
 
     needs_ee = True
@@ -241,7 +238,6 @@ class PoseCost(CostTerm):
         super().__init__(cfg, ctx)
         self.w_pos = self.weight * float(cfg.position_weight)
         self.w_rot = self.weight * float(cfg.orientation_weight)
-        self.eye = torch.eye(3, dtype=ctx.dtype, device=ctx.device)[:, :, None]
         self.set_goal(self.tensor([0.0, 0.0, 0.0]), self.tensor(torch.eye(3)))
 
     def set_goal(self, position, rotation):
@@ -251,7 +247,8 @@ class PoseCost(CostTerm):
         :param rotation: ``(3, 3)`` tensor, world
         """
         self.p_g = self.tensor(position).reshape(3, 1)
-        self.r_g_t = self.tensor(rotation).T.contiguous()
+        r = self.tensor(rotation)
+        self.g_cols = [r[:, i:i + 1].contiguous() for i in range(3)]
 
     def errors(self, ee):
         """Unweighted rotation and position errors of every frame.
@@ -259,12 +256,13 @@ class PoseCost(CostTerm):
         :param ee: :class:`~hmppi_ros.core.robot.Frames` with ``(3, N)`` columns
         :returns: ``(rotation (N,), position (N,))``
         """
-        # m[j, i] = (R_g^T R_c)[i, j] = g_i . c_j; e = I - R_g^T R_c, indexed [column, row].
-        e = self.eye - torch.matmul(self.r_g_t, _frames_rows(ee))
-        rot = (e * e).sum(0).sqrt().sum(0)
+        rot = None
+        for c, g in zip((ee.x, ee.y, ee.z), self.g_cols):
+            d = c - g
+            n = (d * d).sum(0).sqrt()
+            rot = n if rot is None else rot + n
         d = ee.p - self.p_g
-        pos = (d * d).sum(0).sqrt()
-        return rot, pos
+        return rot, (d * d).sum(0).sqrt()
 
     def __call__(self, rollout):
         """Return weighted per-step costs ``(K, H)``.
