@@ -66,8 +66,9 @@ class EnergyCost(CostTerm):
 
     ``c = weight * (path_weight * c_p + progress_weight * c_q + velocity_weight * c_v)`` per
     rollout step. Segment data (unit directions, lengths, ``phi``) are precomputed in
-    :meth:`set_reference`; a call costs one matmul over all ``(K*H, S)`` sample/segment pairs
-    to find the nearest segment, then an exact projection on that segment only.
+    :meth:`set_reference`; a call costs one ``addmm`` over all ``(K*H, S)`` sample/segment
+    pairs to find the nearest segment and its clamped projection, then the residual on that
+    segment only (no Python loop over samples or segments).
 
     :param cfg: :class:`~hmppi_ros.core.config.EnergyCostConfig`
     :param ctx: :class:`~hmppi_ros.core.costs.CostContext`
