@@ -342,7 +342,10 @@ def main(argv=None):
     :param argv: arguments after ``bench`` (default: ``sys.argv[1:]``)
     :returns: exit status
     """
-    parser = argparse.ArgumentParser(prog='hmppi bench', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(
+        prog='hmppi bench',
+        description='Median and p90 per-step time of the planner (K=1000, H=20), the controller '
+                    '(K=500, H=2) and pytorch_mppi on the planner problem, in one run.')
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--repeats', type=int, default=30,
                         help='timed calls of the planner and the peer; the controller gets '
