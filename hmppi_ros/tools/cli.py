@@ -199,8 +199,8 @@ def cmd_topics(args):
             names = {t for t in s.topic_types() if t not in OWN_TOPICS}
             if names != state['last']:
                 state['last'], state['since'] = names, time.monotonic()
-            # Stable for 0.5 s after something foreign appeared: discovery is done enough.
-            return bool(names) and time.monotonic() - state['since'] > 0.5
+            # Stable for 1 s after something foreign appeared: discovery is done enough.
+            return bool(names) and time.monotonic() - state['since'] > 1.0
 
         s.wait(settled, args.timeout)
         for name, types in sorted(s.topic_types().items()):

@@ -55,7 +55,7 @@ class Stack:
     :param overrides: ``{node: ['name:=value', ...]}`` extra ``-p`` rules
     :param domain_id: ROS_DOMAIN_ID; default: lease a free one in ``domain_range``
     :param domain_range: ``(lo, hi)`` for the lease
-    :param exclude: domain ids the lease must skip
+    :param exclude: domain ids the lease must skip (the exported ROS_DOMAIN_ID always is)
     """
 
     def __init__(self, params_file, log_dir, nodes=('sim', 'planner', 'controller'),
@@ -67,6 +67,9 @@ class Stack:
         self.overrides = overrides or {}
         self.lease = None
         if domain_id is None:
+            # Never join the caller's own domain by accident: its nodes would cross-talk.
+            mine = os.environ.get('ROS_DOMAIN_ID', '')
+            exclude = list(exclude) + ([int(mine)] if mine.isdigit() else [])
             self.lease = DomainLease(*domain_range, exclude=exclude)
             domain_id = self.lease.domain_id
         self.domain_id = int(domain_id)
