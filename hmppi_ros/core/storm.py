@@ -62,7 +62,8 @@ class Plan:
     """Output of one planner iteration.
 
     :param reference: the mean rollout, ``H + 1`` knots from the state's time
-    :param command: the first action, integrated over the first step (single-level baseline)
+    :param command: the plan over one planner period, ``1 / rate``: the planned state one
+        period ahead and the mean acceleration to it (single-level baseline)
     :param info: diagnostics: ``cost`` (best sampled discounted cost), ``mean_cost`` (that of
         the incoming mean), ``ess`` (effective sample size ``1 / sum w^2``), ``compute_ms``,
         ``best_index``, ``shift_s``
@@ -103,6 +104,7 @@ class StormPlanner:
 
         self.dt = time_grid(cfg)
         self.knot_times = np.concatenate([[0.0], np.cumsum(self.dt)])
+        self.command_period = 1.0 / float(cfg.rate)
         self._mid = self.knot_times[:-1] + self.dt / 2
         self.integrator = Integrator(self.dt, self.mobile, **opts)
         mount = tuple(cfg.arm_mount) if self.mobile else (0.0, 0.0, 0.0)
@@ -327,10 +329,14 @@ class StormPlanner:
             twist = acts[0, 7:10].copy()
         reference = Reference(times=now + self.knot_times, q=q, qd=qd, qdd=qdd, base=base,
                               base_vel=base_vel)
-        dt0 = float(self.dt[0])
-        qd_des = qd0 + qdd[0] * dt0
-        command = ControlCommand(qdd=qdd[0].copy(), q_des=q0 + qd_des * dt0, qd_des=qd_des,
-                                 base_twist=twist)
+        # The single-level command is held for one planner period (as STORM integrates its
+        # first action over control_dt = its own period): the planned state one period ahead
+        # and the mean acceleration that gets there, so a zero-order hold of eq. 1 over the
+        # period matches the plan instead of aiming 0.02 s ahead for the whole period.
+        q_des, qd_des, _, _ = reference.sample(now + self.command_period)
+        span = min(self.command_period, float(self.knot_times[-1]))
+        command = ControlCommand(qdd=(qd_des - qd0) / span, q_des=q_des.copy(),
+                                 qd_des=qd_des.copy(), base_twist=twist)
         return reference, command
 
     @staticmethod
