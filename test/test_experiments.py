@@ -67,6 +67,10 @@ def test_recovery_time_and_effort_metrics():
     # Pushed at 0.5-0.7 s; back under 1 cm at 0.9 s and held: 0.4 s after the push start.
     assert metrics.recovery_time(t, dev, 0.5, 0.7) == pytest.approx(0.4, abs=1e-9)
     assert metrics.recovery_time(t, np.full_like(t, 0.05), 0.5, 0.7) is None
+    # Goal error 0.2 m at the push, knocked to 0.3 m, back to 0.2 m at 1.4 s: regained in 0.9 s.
+    err = np.interp(t, [0.0, 0.5, 0.7, 1.4, 2.0], [0.3, 0.2, 0.3, 0.2, 0.1])
+    assert metrics.regain_time(t, err, 0.5, 0.7) == pytest.approx(0.9, abs=2e-3)
+    assert metrics.regain_time(t, np.where(t < 0.5, 0.1, 0.3), 0.5, 0.7) is None
     assert metrics.path_length([[0, 0, 0], [3, 4, 0], [3, 4, 1]]) == pytest.approx(6.0)
     assert metrics.torque_rms(np.full((10, 7), 2.0)) == pytest.approx(2.0)
     assert metrics.quat_angle([0, 0, 0, 1], [0, 0, np.sin(0.25), np.cos(0.25)]) == \

@@ -128,6 +128,7 @@ class TrialRecord:
         start = metrics.hold_start(t, ok, hold, t_from=t_from)
         success = start is not None
         recov = [metrics.recovery_time(t, s['ref_dev'], a, b) for a, b in self.push_windows]
+        regain = [metrics.regain_time(t, s['pos_err'], a, b) for a, b in self.push_windows]
         # Deviation from the reference after a push's start (the push's effect) and overall.
         dev_after = [float(s['ref_dev'][t >= a].max()) for a, _ in self.push_windows
                      if np.any(t >= a)]
@@ -146,6 +147,8 @@ class TrialRecord:
             'recovery_time_s': (None if not recov or any(r is None for r in recov)
                                 else float(max(recov))),
             'recovered': bool(recov) and all(r is not None for r in recov),
+            'regain_time_s': (None if not regain or any(r is None for r in regain)
+                              else float(max(regain))),
             'compute_ms_median': float(np.median(compute)) if len(compute) else None,
             'compute_ms_mean': float(np.mean(compute)) if len(compute) else None,
             'compute_ms_p95': float(np.percentile(compute, 95)) if len(compute) else None,

@@ -88,6 +88,28 @@ def recovery_time(t, deviation, push_start, push_end, tol=RECOVERY_TOLERANCE,
     return None if start is None else start - push_start
 
 
+def regain_time(t, pos_err, push_start, push_end):
+    """Time from a push's start until the goal error is back to its value at the push start.
+
+    The reference-deviation recovery restarts at every replan; this one measures how long the
+    push set the task back.
+
+    :param t: ``(N,)`` sample times, s
+    :param pos_err: ``(N,)`` EE position error to the goal, m
+    :param push_start: push start, s
+    :param push_end: push end, s
+    :returns: seconds from ``push_start``, or None if never regained
+    """
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(pos_err, dtype=float)
+    before = t < push_start
+    if not np.any(before):
+        return None
+    level = e[np.flatnonzero(before)[-1]]
+    after = np.flatnonzero((t >= push_end) & (e <= level))
+    return None if len(after) == 0 else float(t[after[0]] - push_start)
+
+
 def path_length(positions):
     """Length of a polyline, m.
 

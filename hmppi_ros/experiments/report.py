@@ -39,8 +39,13 @@ def _pyplot():
 def git_commit(root=None):
     """Return the current git commit of the package, or None outside a checkout.
 
+    ``HMPPI_GIT_COMMIT`` names it when running from an exported tree (``git archive``).
+
     :param root: repository folder
     """
+    import os
+    if os.environ.get('HMPPI_GIT_COMMIT'):
+        return os.environ['HMPPI_GIT_COMMIT']
     root = root or Path(__file__).resolve().parents[2]
     try:
         out = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=root,

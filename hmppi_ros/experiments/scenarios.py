@@ -102,7 +102,7 @@ EXPERIMENTS = {
         name='push',
         description='pushes on panda_hand during the motion (downward 10-60 N and lateral, '
                     '0.2 s), both modes',
-        config='fixed', modes=('single_level', 'hierarchical'), timeout=10.0,
+        config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
         make_goals=_push_goals, expand=expand_pushes),
     'mobile': Experiment(
         name='mobile',
@@ -570,7 +570,11 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               '- Max deviation / recovery: EE distance between the hand and the hand of the '
               'reference in force (the planner\'s latest mean rollout, sampled at the same '
               'time); recovery = from the push start until that distance stays < 1 cm for '
-              '0.1 s after the push ended.', '']
+              '0.1 s after the push ended. The planner replans from the measured state every '
+              '0.1 s, so this recovery is bounded by the push plus about one planning period; '
+              'regain = from the push start until the position error to the goal is back to '
+              'its value at the push start (how long the push set the task back; n/m counts '
+              'the trials that regained it).', '']
     (out / 'report.md').write_text('\n'.join(lines))
     return out / 'report.md'
 
@@ -636,9 +640,14 @@ def _push_section(trials, summary, modes):
             sel = [t for t in pushed if t['mode'] == m and t['push_direction'] == d
                    and t['push_force_n'] == force]
             rec = [t['recovery_time_s'] for t in sel if t.get('recovery_time_s') is not None]
+            reg = [t['regain_time_s'] for t in sel if t.get('regain_time_s') is not None]
+            ttg = [t['time_to_goal_s'] for t in sel if t['success']]
             row.append(f'{rp.pct(sum(t["success"] for t in sel), len(sel))}, max dev '
                        f'{f(max(t["max_deviation_m"] for t in sel) * 100, "cm")}, recovery '
-                       f'{f(float(np.median(rec)) if rec else None, "s")}')
+                       f'{f(float(np.median(rec)) if rec else None, "s")}, regain '
+                       f'{f(float(np.median(reg)) if reg else None, "s")} '
+                       f'({len(reg)}/{len(sel)}), time to goal '
+                       f'{f(float(np.median(ttg)) if ttg else None, "s")}')
         rows.append(row)
     upto40 = {m: [t for t in pushed if t['mode'] == m and t['push_force_n'] <= 40.0]
               for m in modes}
