@@ -279,3 +279,21 @@ def test_float64_and_auto_device():
     assert plan.reference.q.dtype == np.float64 and np.isfinite(plan.info['cost'])
     with pytest.raises(ValueError):
         StormPlanner(PlannerConfig(num_samples=12, num_zero_samples=10))
+
+
+def test_mobile_base_parks_near_the_goal_and_is_released_when_far():
+    cfg = load_config(config_path('mobile'), 'hmppi_planner')
+    p = StormPlanner(cfg)
+    kin = PandaKinematics(arm_mount=cfg.arm_mount, dtype=torch.float64)
+    base = np.array([0.2, -0.1, 0.3])
+    pos, rot = kin.forward(torch.tensor(READY)[None], torch.tensor(base)[None])
+    p.set_goal(pos[0].numpy() + [0.01, 0.0, 0.0], matrix_to_quat(rot[0].numpy()))
+    p.set_state(RobotState(q=READY.copy(), qd=np.zeros(7), base=base, time=0.0))
+    plan = p.optimize()
+    assert plan.info['base_parked']
+    assert float(p.actions[7:].abs().max()) == 0.0
+    np.testing.assert_allclose(plan.reference.base_vel, 0.0)
+    np.testing.assert_allclose(plan.reference.base, np.tile(base, (cfg.horizon + 1, 1)))
+    # Pushed 0.1 m away (beyond the release radius) the base may move again.
+    p.set_state(RobotState(q=READY.copy(), qd=np.zeros(7), base=base + [0.1, 0, 0], time=0.1))
+    assert not p.optimize().info['base_parked']

@@ -238,6 +238,11 @@ class PlannerConfig:
                           'takes seconds)')
     split_noise: bool = param(True, 'mobile: a third of the samples perturb only the arm and '
                               'a third only the base (stops the base random walk)')
+    base_park_radius: float = param(0.02, 'mobile: hand-to-goal distance below which the base '
+                                    'parks and the arm alone holds the goal (ours); 0 never',
+                                    'm', lo=0.0)
+    base_release_radius: float = param(0.08, 'mobile: a parked base moves again beyond this '
+                                       'hand-to-goal distance', 'm', lo=0.0)
     max_acceleration: float = param(5.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
     base_noise_std: list = param([0.3, 0.3, 0.5], 'std of base velocity noise vx, vy, w',
                                  'm/s, m/s, rad/s', lo=0.0, length=3)

@@ -148,6 +148,12 @@ class StormPlanner:
         self.update_cov = bool(cfg.update_cov)
         self.min_std = float(cfg.min_std)
         self._noise_start = 2 + self.num_zero
+        # Parking (ours): inside park_radius the arm alone holds the goal; near-greedy whole-
+        # body samples otherwise keep nudging the base, whose velocity action moves the hand
+        # ten times more per step than the arm's finest acceleration noise.
+        self.park_radius = float(cfg.base_park_radius) if self.mobile else 0.0
+        self.release_radius = max(float(cfg.base_release_radius), self.park_radius)
+        self.park_rot = 2.0 * float(cfg.goal_orientation_tolerance)
         # Joint-major sample buffer (A, K, H): see dynamics.Integrator for why.
         self.actions = torch.empty(self.n_act, self.num_samples, self.horizon, **opts)
         self.state = None
@@ -163,6 +169,7 @@ class StormPlanner:
         self.std = self.init_std.clone()
         self.noise.reset()
         self._last_time = None
+        self.parked = False
 
     def set_goal(self, position, quaternion_xyzw):
         """Set the end-effector goal pose (world frame).
@@ -191,6 +198,7 @@ class StormPlanner:
         rot_t = torch.as_tensor(self.goal_rotation, **self._opts)
         for term in self.terms:
             term.set_goal(pos_t, rot_t)
+        self.parked = False
         return note
 
     def set_state(self, state):
@@ -281,7 +289,11 @@ class StormPlanner:
         self._shift(elapsed)
         self._last_time = now
 
+        if self.park_radius > 0.0:
+            self._update_parking()
         actions = self._sample()
+        if self.parked:
+            actions[7:] = 0.0
         costs, _ = self.rollout_costs(actions)
         total = costs @ self.gamma                       # eq. 19: sum_h gamma^h c_h, (K,)
         w = torch.softmax(-total / self.beta, dim=0)     # eq. 27 (normalised)
@@ -302,10 +314,24 @@ class StormPlanner:
             'ess': float(1.0 / (w * w).sum()),
             'best_index': best,
             'shift_s': elapsed,
+            'base_parked': self.parked,
             'compute_ms': (time.perf_counter() - start) * 1e3,
         }
         command.info = dict(info)
         return Plan(reference=reference, command=command, info=info)
+
+    def _update_parking(self):
+        """Park the base when the hand is near the goal; release it when it strays (hysteresis).
+
+        Parked, every sample (and so the mean and the reference) has zero base velocity.
+        """
+        pos, rot = self.goal_error(self.state)
+        if not self.parked and pos < self.park_radius and rot < self.park_rot:
+            self.parked = True
+            self.mean[7:] = 0.0
+            self.best[7:] = 0.0
+        elif self.parked and pos > self.release_radius:
+            self.parked = False
 
     def _outputs(self, now):
         """Roll out the updated mean into the reference and the first-step command.
