@@ -59,5 +59,5 @@ hmppi_controller:
       progress_weight: 1.0    # c_q, phi = arc length to go (small: never outrun the planner)
       velocity_weight: 2.0    # ||qd - qd_ref||^2, damps the return after a push
       path_smoothing: 0.02    # rad, c_p quadratic within this distance of the path
-    desired_blend: 1.0        # beta: measured share of eq. 1's desired state (1: PD idles)
+    desired_blend: 0.2        # beta: measured share of eq. 1's desired state (1: PD idles)
     desired_max_error: 0.05   # rad, cap on |q_des - q|

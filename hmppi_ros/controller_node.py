@@ -6,8 +6,8 @@ step, turns its command into torques with eq. 1 + gravity
 (:class:`~hmppi_ros.core.computed_torque.ComputedTorque` on the simulator's PyBullet model) and
 publishes them on ``effort_controller/commands`` (and the base twist on ``cmd_vel``).
 
-The PD gains are the configured ones capped by :func:`stable_gains` for a zero-order hold of
-one control period (DESIGN §6: STORM's gains diverge at 200 Hz on the wrist). When the
+The PD law and gains come from :func:`make_computed_torque`, stable for a zero-order hold of
+one control period (DESIGN §6: STORM's torque-space gains diverge at 200 Hz on the wrist). When the
 reference is older than ``reference_timeout`` the controller holds: it tracks a one-knot
 reference at the last reference's end (or at the current pose if none came yet). When
 ``joint_states`` is older than ``state_timeout`` it stops publishing, and the simulator holds
@@ -27,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
 from . import msgs
-from .core.config import ControllerConfig, READY_Q
+from .core.config import ControllerConfig
 from .core.types import Reference
 from .ros_params import declare_config, default_sim_time
 
@@ -56,18 +56,16 @@ class ControllerNode(Node):
         self.cfg, self.params = declare_config(self, ControllerConfig, live=LIVE)
         cfg = self.cfg
         bn.set_torch_threads(cfg.torch_threads)
-        from .core.computed_torque import ComputedTorque, stable_gains
+        from .core.computed_torque import make_computed_torque
         from .core.energy import EnergyController
         from .sim.dynamics import PyBulletDynamics
         self.ctrl = EnergyController(cfg)
         self.mobile = cfg.robot == 'mobile'
         self.period = 1.0 / cfg.rate
-        # The PyBullet model is the simulator's own; ControllerConfig has no gravity parameter,
-        # so this assumes the sim's default 9.81 m/s^2.
-        dyn = PyBulletDynamics()
-        mdiag = np.diag(dyn.mass_matrix(np.asarray(READY_Q)))
-        self.kp, self.kd = stable_gains(cfg.kp, cfg.kd, mdiag, self.period, cfg.gain_margin)
-        self.torque = ComputedTorque(dyn, self.kp, self.kd)
+        # The PyBullet model is the simulator's own, with the configured gravity.
+        self.torque = make_computed_torque(PyBulletDynamics(gravity=cfg.gravity), cfg,
+                                           self.period)
+        self.kp, self.kd = self.torque.kp, self.torque.kd
 
         self.js = None
         self.js_wall = 0.0

@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
 from . import msgs
-from .core.config import PlannerConfig, READY_Q
+from .core.config import PlannerConfig
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
@@ -110,12 +110,11 @@ class PlannerNode(Node):
         self.last_plan = None
 
         if self.single:
-            from .core.computed_torque import ComputedTorque, stable_gains
+            from .core.computed_torque import make_computed_torque
             from .sim.dynamics import PyBulletDynamics
-            dyn = PyBulletDynamics()
-            mdiag = np.diag(dyn.mass_matrix(np.asarray(READY_Q)))
-            kp, kd = stable_gains(cfg.kp, cfg.kd, mdiag, 1.0 / cfg.rate, 0.3)
-            self.torque = ComputedTorque(dyn, kp, kd)
+            self.torque = make_computed_torque(PyBulletDynamics(gravity=cfg.gravity), cfg,
+                                               1.0 / cfg.rate)
+            kp, kd = self.torque.kp, self.torque.kd
             self.pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                                  bn.QOS_STREAM)
             self.pub_twist = (self.create_publisher(Twist, 'cmd_vel', bn.QOS_STREAM)

@@ -7,7 +7,8 @@ dynamics model is a stub with a constant mass matrix, so every number can be che
 import numpy as np
 import pytest
 
-from hmppi_ros.core.computed_torque import ComputedTorque, stable_gains
+from hmppi_ros.core.computed_torque import (acceleration_gains, ComputedTorque,
+                                            make_computed_torque, stable_gains)
 from hmppi_ros.core.config import ControllerConfig, TAU_MAX
 
 # A typical Panda mass-matrix diagonal at the ready pose (kg m^2); the wrist is tiny (DESIGN §6).
@@ -165,3 +166,54 @@ def test_per_joint_cap_misses_coupled_low_inertia_mode():
     assert zoh_run(law, m, q0, qd0, period, 40, pd_idle=False) > 1.0
     # Desired state = measurement (desired_blend = 1): the PD part idles and nothing grows.
     assert zoh_run(law, m, q0, qd0, period, 40, pd_idle=True) <= 1e-3 + 1e-12
+
+
+def test_acceleration_space_pd_is_stable_on_the_coupled_mode():
+    # The same coupled system: the PD through M (the default pd_space) acts on every mode with
+    # the same bandwidth, so a fixed desired state is reached instead of diverging.
+    cfg = ControllerConfig()
+    assert cfg.pd_space == 'acceleration'
+    period = 1.0 / cfg.rate
+    m = np.diag(M_DIAG).copy()
+    m[0, 0] = m[2, 2] = 0.5
+    m[0, 2] = m[2, 0] = 0.5 - 0.005
+    law = make_computed_torque(ConstantModel(m), cfg, period)
+    assert law.space == 'acceleration'
+    w = cfg.pd_bandwidth
+    assert np.allclose(law.kp, w * w) and np.allclose(law.kd, 2 * w)
+    q0 = np.full(7, 0.1)     # 0.1 rad from the desired state on every joint
+    qd0 = np.zeros(7)
+    qd0[0], qd0[2] = 1e-3, -1e-3
+    peak = zoh_run(law, m, q0, qd0, period, 200, pd_idle=False)
+    assert peak < 1.0, 'bounded: no growth of the low-inertia mode'
+    # Rerun to read the final state: critically damped at w = 20 rad/s settles within 1 s.
+    q, qd = q0.copy(), qd0.copy()
+    m_inv = np.linalg.inv(m)
+    for _ in range(200):
+        tau = law.torque(q, qd, np.zeros(7), np.zeros(7), np.zeros(7))
+        for _ in range(10):
+            qd = qd + period / 10 * (m_inv @ tau)
+            q = q + period / 10 * qd
+    assert np.abs(q).max() < 1e-4
+
+
+def test_acceleration_gains_capped_by_period():
+    kp, kd = acceleration_gains(20.0, 0.005, 0.3)       # w dt = 0.1 < 0.3: bandwidth kept
+    assert np.allclose(kp, 400.0) and np.allclose(kd, 40.0)
+    kp, kd = acceleration_gains(20.0, 0.1, 0.3)         # 10 Hz: w = 0.3 / 0.1 = 3 rad/s
+    assert np.allclose(kp, 9.0) and np.allclose(kd, 6.0)
+
+
+def test_acceleration_space_torque_by_hand():
+    m = spd_matrix(1)
+    g = np.arange(7) * 0.5
+    law = ComputedTorque(ConstantModel(m, gravity=g), [4.0] * 7, [3.0] * 7, tau_max=[1e9] * 7,
+                         space='acceleration')
+    q = np.full(7, 0.1)
+    qd = np.full(7, -0.2)
+    qdd = np.linspace(-1, 1, 7)
+    tau = law.torque(q, qd, np.zeros(7), np.zeros(7), qdd)
+    expected = m @ (qdd + 4.0 * (0 - q) + 3.0 * (0 - qd)) + g
+    assert np.allclose(tau, expected)
+    with pytest.raises(ValueError, match='torque or acceleration'):
+        ComputedTorque(ConstantModel(m), [1.0] * 7, [1.0] * 7, space='joint')

@@ -233,9 +233,11 @@ def test_closed_loop_tracks_reaches_end_and_recovers_from_displacement():
                   + 1e-6)
 
 
-def test_default_desired_state_is_the_measurement():
+def test_blend_one_makes_desired_state_the_measurement():
     # beta = 1: eq. 1's PD part idles at every command (see EnergyController).
-    ctrl = EnergyController(ControllerConfig())
+    cfg = ControllerConfig()
+    cfg.desired_blend = 1.0
+    ctrl = EnergyController(cfg)
     ctrl.set_reference(curved_reference())
     q, qd = READY.copy(), np.zeros(7)
     for k in range(5):
@@ -248,7 +250,7 @@ def test_default_desired_state_is_the_measurement():
 
 def test_desired_state_follows_integration_and_is_capped():
     cfg = ControllerConfig()
-    cfg.desired_blend = 0.2
+    assert cfg.desired_blend == 0.2, 'the shipped default'
     ctrl = EnergyController(cfg)
     ref = curved_reference()
     ctrl.set_reference(ref)

@@ -1,6 +1,16 @@
 """Computed-torque law (eq. 1 + gravity) behind a small dynamics-model interface.
 
-tau = M(q) qdd_d + C(q, qd) qd + g(q) + Kp (q_d - q) + Kd (qd_d - qd), clipped to tau_max.
+Two forms of the PD part, chosen by ``pd_space``:
+
+- ``torque`` (eq. 1 as printed, plus gravity):
+  tau = M(q) qdd_d + C(q, qd) qd + g(q) + Kp (q_d - q) + Kd (qd_d - qd);
+- ``acceleration`` (the classic computed-torque form, our default):
+  tau = M(q) (qdd_d + Kp (q_d - q) + Kd (qd_d - qd)) + C(q, qd) qd + g(q),
+  with ``Kp = w^2``, ``Kd = 2 w`` in 1/s^2 and 1/s. Going through M decouples the joints, so
+  one bandwidth w is stable in every posture as long as ``w * period`` stays small; the
+  torque-space gains have to be capped per coupled mode instead (below).
+
+Both are clipped to tau_max.
 
 The report's eq. 1 has no g(q); PyBullet (like a bare robot) needs it. Under a zero-order hold
 the PD part is only stable while Kd_i dt / M_ii stays well below 1 (DESIGN §6: the wrist has
@@ -83,20 +93,56 @@ def stable_gains(kp, kd, mass_diag, period, margin):
     return kp_s, kd_s
 
 
+def acceleration_gains(bandwidth, period, margin):
+    """PD gains for the acceleration-space law, capped for a zero-order hold of ``period``.
+
+    ``w = min(bandwidth, margin / period)``; ``Kp = w^2``, ``Kd = 2 w`` (critically damped).
+
+    :param bandwidth: wanted closed-loop bandwidth w, rad/s
+    :param period: command period (zero-order hold), s
+    :param margin: largest allowed ``w * period``
+    :returns: ``(kp, kd)`` as ``(7,)`` arrays, 1/s^2 and 1/s
+    """
+    w = min(float(bandwidth), float(margin) / float(period))
+    return np.full(7, w * w), np.full(7, 2.0 * w)
+
+
+def make_computed_torque(model, cfg, period):
+    """Build the computed-torque law a component config asks for, stable at ``period``.
+
+    :param model: a :class:`DynamicsModel`
+    :param cfg: a config with ``pd_space``, ``pd_bandwidth``, ``kp``, ``kd``, ``gain_margin``
+        (``ControllerConfig`` or ``PlannerConfig`` for the single-level baseline)
+    :param period: command period, s
+    :returns: :class:`ComputedTorque`
+    """
+    if cfg.pd_space == 'acceleration':
+        kp, kd = acceleration_gains(cfg.pd_bandwidth, period, cfg.gain_margin)
+    else:
+        from .config import READY_Q
+        kp, kd = stable_gains(cfg.kp, cfg.kd, model.mass_matrix(np.asarray(READY_Q)), period,
+                              cfg.gain_margin)
+    return ComputedTorque(model, kp, kd, space=cfg.pd_space)
+
+
 class ComputedTorque:
     """Eq. 1 with gravity, clipped to the Franka torque limits.
 
     :param model: a :class:`DynamicsModel`
-    :param kp: ``(7,)`` stiffness, N*m/rad
-    :param kd: ``(7,)`` damping, N*m*s/rad
+    :param kp: ``(7,)`` stiffness: N*m/rad in torque space, 1/s^2 in acceleration space
+    :param kd: ``(7,)`` damping: N*m*s/rad in torque space, 1/s in acceleration space
     :param tau_max: ``(7,)`` torque limits, N*m
+    :param space: ``torque`` or ``acceleration`` (see the module docstring)
     """
 
-    def __init__(self, model, kp, kd, tau_max=TAU_MAX):
+    def __init__(self, model, kp, kd, tau_max=TAU_MAX, space='torque'):
+        if space not in ('torque', 'acceleration'):
+            raise ValueError(f'space must be torque or acceleration, got {space!r}')
         self.model = model
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
         self.tau_max = np.asarray(tau_max, dtype=float)
+        self.space = space
         self.clipped_count = 0
 
     def torque(self, q, qd, q_des, qd_des, qdd_des):
@@ -111,9 +157,12 @@ class ComputedTorque:
         """
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
-        tau = (self.model.mass_matrix(q) @ np.asarray(qdd_des, dtype=float)
-               + self.model.bias(q, qd)
-               + self.kp * (np.asarray(q_des) - q) + self.kd * (np.asarray(qd_des) - qd))
+        pd = self.kp * (np.asarray(q_des) - q) + self.kd * (np.asarray(qd_des) - qd)
+        qdd = np.asarray(qdd_des, dtype=float)
+        if self.space == 'acceleration':
+            tau = self.model.mass_matrix(q) @ (qdd + pd) + self.model.bias(q, qd)
+        else:
+            tau = self.model.mass_matrix(q) @ qdd + self.model.bias(q, qd) + pd
         clipped = np.clip(tau, -self.tau_max, self.tau_max)
         if np.any(clipped != tau):
             self.clipped_count += 1

@@ -24,6 +24,7 @@ TAU_MAX = [87.0] * 4 + [12.0] * 3
 ROBOTS = ('fixed', 'mobile')
 DEVICES = ('cpu', 'cuda', 'auto')
 DTYPES = ('float32', 'float64')
+PD_SPACES = ('acceleration', 'torque')
 
 
 class ConfigError(ValueError):
@@ -269,6 +270,14 @@ class PlannerConfig:
                      'single_level: PD stiffness of eq. 1', 'N*m/rad', lo=0.0, length=7)
     kd: list = param([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0], 'single_level: PD damping of eq. 1',
                      'N*m*s/rad', lo=0.0, length=7)
+    pd_space: str = param('acceleration', 'single_level: PD part of eq. 1 (see the '
+                          'controller)', choices=PD_SPACES)
+    pd_bandwidth: float = param(20.0, 'single_level: acceleration-space PD bandwidth',
+                                'rad/s', lo=0.0, hi=1000.0)
+    gain_margin: float = param(0.3, 'single_level: largest Kd*dt/M_ii or w*dt at its period',
+                               lo=0.01, hi=1.0)
+    gravity: float = param(9.81, 'single_level: gravity of the dynamics model (match the sim)',
+                           'm/s^2', lo=0.0, hi=30.0)
     device: str = param('cpu', 'torch device', choices=DEVICES)
     dtype: str = param('float32', 'torch dtype', choices=DTYPES)
     seed: int = param(0, 'random seed', lo=0)
@@ -308,13 +317,19 @@ class ControllerConfig:
     kd: list = param([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0],
                      'nominal PD damping of eq. 1 (scaled down for stability at rate)',
                      'N*m*s/rad', lo=0.0, length=7)
-    gain_margin: float = param(0.3, 'largest Kd*dt/M_ii allowed at the command period',
-                               lo=0.01, hi=1.0)
-    desired_blend: float = param(1.0, 'beta, share of the measured state blended into the '
+    pd_space: str = param('acceleration', 'PD part of eq. 1: acceleration (through M, '
+                          'decoupled, stable in every posture) or torque (eq. 1 as printed)',
+                          choices=PD_SPACES)
+    pd_bandwidth: float = param(20.0, 'acceleration-space PD bandwidth w (Kp = w^2, Kd = 2 w)',
+                                'rad/s', lo=0.0, hi=1000.0)
+    gain_margin: float = param(0.3, 'largest Kd*dt/M_ii (torque) or w*dt (acceleration) '
+                               'allowed at the command period', lo=0.01, hi=1.0)
+    gravity: float = param(9.81, 'gravity of the dynamics model (match the sim)', 'm/s^2',
+                           lo=0.0, hi=30.0)
+    desired_blend: float = param(0.2, 'beta, share of the measured state blended into the '
                                  'integrated desired state of eq. 1 each step (1: the desired '
-                                 'state is the measurement, so the PD part idles; below 1 the '
-                                 'torque-space PD destabilises coupled low-inertia modes at 200 '
-                                 'Hz)', lo=0.0, hi=1.0)
+                                 'state is the measurement, so the PD part idles)', lo=0.0,
+                                 hi=1.0)
     desired_max_error: float = param(0.05, 'cap on |q_des - q| so the PD part of eq. 1 stays '
                                      'bounded after a push', 'rad', lo=0.0)
     reference_timeout: float = param(0.5, 'hold when the reference is older than this', 's',

@@ -281,18 +281,15 @@ class EnergyController:
     (``x_des <- (1 - beta) x_des + beta x``, STORM's state filter) and kept within
     ``desired_max_error`` of the measured position.
 
-    The default is ``beta = 1``: the desired state *is* the measurement, so at every command
-    the PD part of eq. 1 is zero and the torque is ``M qdd + C qd + g``; all feedback is the
-    MPPI's, in acceleration space, where the mass matrix cannot destabilise it. Measured in
-    PyBullet (lock-step, 1 kHz physics, torques held for the 5 ms command period): with
-    ``beta = 0.2`` the torque-space PD (Kd = 20 N m s/rad on joints 1 and 3, within
-    :func:`~hmppi_ros.core.computed_torque.stable_gains`' per-joint cap Kd dt / M_ii) made
-    joints 1 and 3 counter-rotate at 12 rad/s with saturated torques as joint 2 neared 0:
-    there the two axes align and the counter-rotation mode has a tiny inertia that the
-    diagonal M_ii do not show. With ``beta = 1`` the same trial reaches the goal. ``beta < 1``
-    makes the PD pull the arm along the commanded motion (useful against model error), but
-    needs gains that are stable for every mode at the command period. A sim or joint interface
-    that refreshes the PD faster than the command can use ``q_des + qd_des s + qdd s^2 / 2``.
+    The default is ``beta = 0.2`` with the PD part applied through the mass matrix
+    (``pd_space: acceleration``, bandwidth 20 rad/s, :func:`~hmppi_ros.core.computed_torque.
+    make_computed_torque`): the PD holds the arm on the commanded motion between the 200 Hz
+    MPPI updates, which cut the hand's deviation under a 30 N x 0.2 s push from about 3 cm
+    (``beta = 1``, PD idle) to about 1.3 cm in the PyBullet lock-step runner. With the PD in
+    torque space (eq. 1 as printed) ``beta < 1`` is unsafe at 200 Hz: joints 1 and 3
+    counter-rotated at 12 rad/s with saturated torques as joint 2 neared 0, where their axes
+    align and the counter-rotation mode has a tiny inertia that per-joint gain caps miss; use
+    ``beta = 1`` there.
 
     :param cfg: :class:`~hmppi_ros.core.config.ControllerConfig`
     """

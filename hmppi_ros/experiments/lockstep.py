@@ -9,7 +9,7 @@ plan (when due), control (when due), compute the torque, step the physics, recor
 Two modes, as in the report:
 
 - ``hierarchical``: planner -> reference (10 Hz) -> Energy-MPPI controller (200 Hz) -> computed
-  torque with gains capped for the controller's period (:func:`stable_gains`).
+  torque stable for the controller's period (:func:`make_computed_torque`).
 - ``single_level``: the planner's first action (integrated desired state) -> computed torque at
   the planner's own rate (the report's STORM baseline), gains capped for that longer period.
 
@@ -217,19 +217,15 @@ class LockstepRunner:
         cfg.gui = False
         return World(cfg)
 
-    def make_torque_law(self, world, period, kp, kd):
-        """Computed torque with gains capped for a zero-order hold of ``period``.
+    def make_torque_law(self, world, period, cfg):
+        """Computed torque (eq. 1 + gravity) stable for a zero-order hold of ``period``.
 
         :param world: the world (its dynamics model feeds eq. 1)
         :param period: command period, s
-        :param kp: nominal stiffness
-        :param kd: nominal damping
+        :param cfg: the commanding component's config (controller, or planner if single-level)
         """
-        from ..core.computed_torque import ComputedTorque, stable_gains
-        model = world.dynamics_model()
-        m_diag = np.diag(model.mass_matrix(np.asarray(self.sim_cfg.initial_q)))
-        kp_s, kd_s = stable_gains(kp, kd, m_diag, period, self.ctrl_cfg.gain_margin)
-        return ComputedTorque(model, kp_s, kd_s)
+        from ..core.computed_torque import make_computed_torque
+        return make_computed_torque(world.dynamics_model(), cfg, period)
 
     # ----------------------------------------------------------------------------------------
     def run(self, goal, timeout=10.0, trial_index=0, settle=0.3, stop_on_reach=True,
@@ -271,11 +267,10 @@ class LockstepRunner:
             controller = EnergyController(self.ctrl_cfg) if self.mode == 'hierarchical' else None
             if self.mode == 'hierarchical':
                 period = self.ctrl_div * self.dt
-                law = self.make_torque_law(world, period, self.ctrl_cfg.kp, self.ctrl_cfg.kd)
+                law = self.make_torque_law(world, period, self.ctrl_cfg)
             else:
                 period = self.plan_div * self.dt
-                law = self.make_torque_law(world, period, self.planner_cfg.kp,
-                                           self.planner_cfg.kd)
+                law = self.make_torque_law(world, period, self.planner_cfg)
             if controller is not None and hasattr(controller, 'set_goal'):
                 # Goal-aware controller terms (task_pose) need the planner's goal (DESIGN §5).
                 controller.set_goal(goal.position, goal.orientation)
