@@ -16,7 +16,13 @@ One :meth:`StormPlanner.optimize` call is one MPPI iteration, as STORM runs it
    when ``update_cov``, the per-step diagonal covariance (eq. 26).
 
 The result is the mean's rollout as a time-stamped reference from the current state (for the
-tracking controller) and its first action as a command (for the single-level baseline).
+tracking controller) and its first planner period as a command (for the single-level baseline).
+
+Ours, beyond STORM (each measured in closed loop, see the tests): the noise library comes in
+equal groups at several std scales (``noise_scales``; one scale reached 1 of 20 goals, three
+reach all of them); on the mobile base a third of the samples perturb only the arm and a third
+only the base (``split_noise``), and the base parks once the hand is within
+``base_park_radius`` of the goal so the arm alone holds it.
 The action is the joint acceleration, plus the base twist ``vx, vy, w`` (base frame) on the
 mobile base, so the state is ``[theta, theta_dot, x, y, yaw]`` (eq. 2-3).
 """
