@@ -24,7 +24,9 @@ from hmppi_ros.tools.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[1]
-PUSH_FORCE = [0.0, 0.0, -30.0]   # N, world frame: straight down (the shipped default)
+# N, world frame, straight down: twice the shipped default, so the deflection the stiff
+# controller allows (about 4 cm in the lock-step runner) stands clear of the trend's error.
+PUSH_FORCE = [0.0, 0.0, -60.0]
 PUSH_DURATION = 0.2              # s
 
 
