@@ -336,9 +336,22 @@ def pick_frames(snapshots, rec, n=5):
         wanted = [(t0, 'start'), (0.5 * (a + b), what), (after, 'after the push')]
         wanted += [(w, '') for w in rest[:-1]] + [(t1, 'end')]
     else:
-        wanted = [(w, '') for w in np.linspace(t0, t1, n)]
-        wanted[0] = (t0, 'start')
-        wanted[-1] = (t1, 'end')
+        # Spread by progress, not by time: most of the motion happens early in long trials.
+        # Frames where the goal error has dropped to 2/3 and 1/3 of its start, at the reach
+        # (start of the hold) or the closest approach, and the end.
+        t, err = rec.series['t'], rec.series['pos_err']
+        e0 = err[0]
+        wanted = [(t0, 'start')]
+        for frac in np.linspace(1.0, 0.0, n - 1)[1:-1]:
+            below = np.flatnonzero(err <= e0 * frac)
+            wanted.append((float(t[below[0]]) if len(below) else t0 + (t1 - t0) * (1 - frac),
+                           ''))
+        ttg = rec.result.get('time_to_goal_s')
+        if ttg is not None:
+            wanted.append((float(ttg), 'goal reached'))
+        else:
+            wanted.append((float(t[int(np.argmin(err))]), 'closest approach'))
+        wanted = wanted[:n - 1] + [(t1, 'end')]
     chosen, used = [], set()
     for w, cap in wanted:
         order = np.argsort(np.abs(times - w))

@@ -92,6 +92,12 @@ def _push_snapshot_index(goals):
     return (0,)
 
 
+# Ours, not the shipped default (owned by the planner config): with the planner's base noise at
+# [0.3, 0.3, 0.5] the base keeps dithering around the goal (0.05-0.3 m/s, yaw wandering 1 rad)
+# and the hand crosses the tolerance without holding it for 0.25 s (2/5 reached); a third of it
+# lets the base settle (4/5). Recorded in results.json meta and the report.
+MOBILE_OVERRIDES = {'hmppi_planner': {'base_noise_std': [0.1, 0.1, 0.15]}}
+
 EXPERIMENTS = {
     'compare': Experiment(
         name='compare',
@@ -107,9 +113,9 @@ EXPERIMENTS = {
     'mobile': Experiment(
         name='mobile',
         description='mobile base: goals 1-3 m away, outside the arm\'s reach from the start',
-        config='mobile', modes=('hierarchical',), timeout=30.0,
-        make_goals=lambda seed: goals_mod.mobile_goals(5, seed),
-        snapshot_trials=(0, 1), snapshot_every=0.25),
+        config='mobile', modes=('hierarchical',), timeout=40.0,
+        make_goals=lambda seed: goals_mod.mobile_goals(10, seed),
+        snapshot_trials=(0, 1), snapshot_every=0.25, overrides=MOBILE_OVERRIDES),
 }
 
 
@@ -198,8 +204,8 @@ def camera_for(experiment, goal, mobile):
     gx, gy = goal.position[0], goal.position[1]
     dist = math.hypot(gx, gy)
     # Wide fixed view over start and goal, so the base's travel is visible (figures 8-9).
-    return {'target': [gx / 2.0, gy / 2.0, 0.3], 'distance': max(2.6, 1.1 * dist + 1.2),
-            'yaw': math.degrees(math.atan2(gy, gx)) - 60.0, 'pitch': -35.0}
+    return {'target': [gx / 2.0, gy / 2.0, 0.35], 'distance': max(2.2, 0.75 * dist + 1.1),
+            'yaw': math.degrees(math.atan2(gy, gx)) - 60.0, 'pitch': -30.0}
 
 
 def trial_entry(experiment, goal, result):
@@ -515,6 +521,9 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               f'{meta["rates_hz"].get("controller")} Hz), config `{meta["config"]}`, '
               f'seed {meta["seed"]}, timeout {meta["timeout_s"]} s, commit '
               f'`{meta.get("commit")}`',
+              '- Config overrides on top of the file: '
+              + (', '.join(f'`{node}.{k}={v}`' for node, params in meta['overrides'].items()
+                           for k, v in params.items()) or 'none'),
               f'- Goals: {meta.get("goals_file") or "built-in seeded set"}; '
               f'{len({t["goal"] for t in trials})} goals x {len(modes)} modes = {len(trials)} '
               'trials',
