@@ -52,6 +52,7 @@ hmppi_controller:
     temperature: 0.2          # lambda
     noise_std: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0]   # rad/s^2, joint-acceleration noise
     base_noise_std: [0.05, 0.05, 0.1]   # m/s, m/s, rad/s (a jerky base shakes the arm)
+    base_max_acceleration: [2.0, 2.0, 6.0]   # m/s^2, rad/s^2: rate limit of the twist command
     max_acceleration: 10.0    # rad/s^2
     costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
     energy:

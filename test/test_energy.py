@@ -364,3 +364,30 @@ def test_mobile_first_heading_takes_the_reference_branch():
     offset = ctrl.distance_to_reference(READY, base)
     assert abs(offset[9]) == pytest.approx(0.02, abs=1e-5)
     assert abs(cmd.base_twist[2]) < 1.0
+
+
+def test_mobile_parked_reference_commands_zero_twist_and_twist_is_rate_limited():
+    cfg = ControllerConfig(robot='mobile')
+    ctrl = EnergyController(cfg)
+    base = np.array([0.5, -0.2, 0.3])
+    n = np.zeros((3, 7))
+    # A parked plan: the base neither moves nor is meant to. The noisy MPPI mean would be a
+    # few mm/s in a random direction every step, re-steering the wheels.
+    parked = Reference(np.array([0.0, 0.5, 1.0]), np.tile(READY, (3, 1)), n, n,
+                       np.tile(base, (3, 1)), np.zeros((3, 3)))
+    ctrl.set_reference(parked)
+    for k in range(20):
+        cmd = ctrl.step(RobotState(READY.copy(), np.zeros(7), base + [0.004, -0.003, 0.01],
+                                   np.zeros(3), k / RATE))
+        assert np.all(cmd.base_twist == 0.0)
+    # A base reference 1 m ahead: the twist ramps up at base_max_acceleration at most.
+    ahead = np.stack([base + [s, 0.0, 0.0] for s in (0.0, 0.5, 1.0)])
+    ctrl.set_reference(Reference(np.array([0.0, 1.0, 2.0]), np.tile(READY, (3, 1)), n, n,
+                                 ahead, np.tile([0.5, 0.0, 0.0], (3, 1))))
+    twists = [np.zeros(3)]
+    for k in range(20, 80):
+        twists.append(ctrl.step(RobotState(READY.copy(), np.zeros(7), base, np.zeros(3),
+                                           k / RATE)).base_twist)
+    steps = np.abs(np.diff(twists, axis=0)).max(0)
+    assert np.all(steps <= np.array(cfg.base_max_acceleration) / RATE + 1e-9)
+    assert twists[-1][0] > 0.2

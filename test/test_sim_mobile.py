@@ -189,3 +189,21 @@ def test_bad_twist_is_rejected_before_anything_is_applied(world):
             world.step(np.zeros(7), bad)
     assert world.steps == steps and world.clip_count == 0
     np.testing.assert_array_equal(world.wheel_targets[1], 0.0)
+
+
+def test_wheels_keep_their_side_when_a_sideways_command_wobbles():
+    """Across +-90 degrees the map keeps the nearest equivalent steer angle (hysteresis)."""
+    steer, speed = wh.twist_to_wheels((0.002, 0.3, 0.0))
+    np.testing.assert_allclose(steer, math.atan2(0.3, 0.002))
+    # The direction wobbles just past 90 degrees: folding into [-pi/2, pi/2] would turn every
+    # wheel by half a turn to -1.56 rad; the nearest equivalent stays at +1.58 rad.
+    steer2, speed2 = wh.twist_to_wheels((-0.002, 0.3, 0.0), steer)
+    np.testing.assert_allclose(steer2, math.atan2(0.3, -0.002))
+    assert np.all(speed2 > 0)
+    np.testing.assert_allclose(wh.wheels_to_twist(steer2, speed2), (-0.002, 0.3, 0.0),
+                               atol=1e-12)
+    # Beyond the steer range the wheel folds back and spins backwards.
+    steer3, speed3 = wh.twist_to_wheels((-0.3, 0.05, 0.0), steer2)
+    assert np.all(np.abs(steer3) <= wh.STEER_LIMIT) and np.all(speed3 < 0)
+    np.testing.assert_allclose(wh.wheels_to_twist(steer3, speed3), (-0.3, 0.05, 0.0),
+                               atol=1e-12)

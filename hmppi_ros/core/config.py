@@ -303,6 +303,10 @@ class ControllerConfig:
                                  'motion)', 'm/s, m/s, rad/s', lo=0.0, length=3)
     base_max_velocity: list = param([0.5, 0.5, 1.57], 'base limits vx, vy, w',
                                     'm/s, m/s, rad/s', lo=0.0, length=3)
+    base_max_acceleration: list = param([2.0, 2.0, 6.0], 'rate limit of the commanded base '
+                                        'twist (ours: a twist that jumps every step re-steers '
+                                        'the wheels and shakes the arm)',
+                                        'm/s^2, m/s^2, rad/s^2', lo=0.0, length=3)
     arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
                             'm', length=3)
     costs: list = param(['energy', 'joint_limits', 'velocity'],

@@ -326,6 +326,7 @@ class EnergyController:
         self._gen = torch.Generator(device=self.device)
         self._shift_cache = {}
         self._qd_max = np.asarray(QD_MAX)
+        self._base_acc = np.asarray(getattr(cfg, 'base_max_acceleration', [np.inf] * 3), float)
         self.reset()
 
     # ----------------------------------------------------------------------------------------
@@ -339,6 +340,8 @@ class EnergyController:
         self._qd_des = None
         self._qdd_prev = np.zeros(7)
         self._yaw = None
+        self._twist = np.zeros(3)
+        self._base_static = True
 
     def set_reference(self, ref):
         """Track a new reference (only its geometry and velocities matter, not its times).
@@ -358,6 +361,9 @@ class EnergyController:
                 raise ValueError(f'reference base must be ({len(q)}, 3), got {base.shape}')
             base_vel = (np.zeros_like(base) if ref.base_vel is None
                         else np.asarray(ref.base_vel, dtype=np.float64))
+            # A reference whose base neither moves nor is meant to (the planner parked it, or a
+            # hold) gets zero twist, not MPPI noise: see _base_command.
+            self._base_static = bool(np.all(base_vel == 0.0) and np.all(base == base[0]))
             base[:, 2] = np.unwrap(base[:, 2])
             if self._yaw is not None:
                 # Same 2*pi branch as the running measured yaw, so no 2*pi jump in c_p.
@@ -518,10 +524,35 @@ class EnergyController:
         q_des, qd_des = self._desired(q_meas, qd_meas, elapsed)
         self._qdd_prev = qdd
         self._last_time = float(state.time)
-        base_twist = u0[7:].copy() if self.mobile else np.zeros(3)
+        base_twist = self._base_command(u0[7:], elapsed) if self.mobile else np.zeros(3)
         info = {'cost': min_cost, 'ess': ess,
                 'compute_ms': (time.perf_counter() - t_start) * 1e3}
         return ControlCommand(qdd, q_des, qd_des, base_twist, info)
+
+    def _base_command(self, twist, elapsed):
+        """Turn the MPPI mean's first base twist into the command: parked or rate limited.
+
+        On a static reference (the planner parked the base, or a hold) the command is zero:
+        the weighted mean of noisy twists is a few mm/s in a random direction every step, which
+        re-steers the wheels at 200 Hz and shakes the arm by centimetres (measured in the
+        lock-step runner) without moving the base anywhere useful. Otherwise the twist may
+        change by at most ``base_max_acceleration * elapsed`` per step, so the wheels see a
+        smooth command and the arm, whose dynamics model has a fixed base, is not jerked. The
+        warm start keeps the commanded value, so the next samples start from what the base
+        actually does.
+
+        :param twist: ``(3,)`` the mean's first base twist
+        :param elapsed: time since the previous command, s
+        :returns: ``(3,)`` the commanded twist ``vx, vy, w``
+        """
+        target = np.zeros(3) if self._base_static else np.asarray(twist, dtype=np.float64)
+        step = self._base_acc * elapsed
+        out = self._twist + np.clip(target - self._twist, -step, step)
+        self._twist = out
+        if self._base_static:
+            self.mean[:, 7:] = 0.0
+        self.mean[0, 7:] = torch.as_tensor(out, dtype=self.dtype, device=self.device)
+        return out.copy()
 
     def _desired(self, q, qd, elapsed):
         """Integrate the eq. 1 desired state to now and blend in the measurement.

@@ -3,9 +3,16 @@
 Each wheel is a plain swerve module (no caster offset, methods.md §2): for a base twist
 ``(vx, vy, w)`` in the base frame, the velocity of wheel ``i`` at ``h_i = (hx, hy)`` is
 ``v_i = (vx - w hy, vy + w hx)``. The wheel steers to ``atan2(v_i)`` and spins at
-``|v_i| / r``; an angle outside ``[-pi/2, pi/2]`` is flipped by pi with the speed negated, so
-no wheel ever turns more than a quarter turn to face a new direction. A wheel whose velocity is
-(nearly) zero keeps its previous steer angle instead of snapping to an arbitrary one.
+``|v_i| / r``. Facing backwards and spinning backwards is the same wheel motion, so each wheel
+takes whichever of ``atan2(v_i)`` and ``atan2(v_i) +- pi`` (speed negated) lies nearest its
+previous steer angle within ``STEER_LIMIT``; from rest (no previous angle) that is the one in
+``[-pi/2, pi/2]``, and a wheel never turns more than a quarter turn to face a new direction.
+Choosing the nearest rather than always folding into ``[-pi/2, pi/2]`` gives a hysteresis band
+at the fold: a sideways drive whose direction wobbles across +-90 degrees would otherwise flip
+its wheels by half a turn on every wobble (measured: the steer targets jumped by ~3 rad at
+200 Hz while the base held a goal, and the steer servos shook the base and the hand by cm).
+A wheel whose contact speed is below ``min_speed`` keeps its previous steer angle and stops,
+instead of snapping to the direction of a command too small to drive.
 
 Pure numpy; the world feeds the steer angles to position control and the speeds to velocity
 control.
@@ -22,6 +29,9 @@ WHEEL_RADIUS = 0.05
 # TidyBot++ real-robot limits vx, vy (m/s), w (rad/s).
 BASE_MAX_VELOCITY = np.array([0.5, 0.5, 1.57])
 HALF_PI = 0.5 * math.pi
+# Largest steer angle the map uses, rad: inside the URDF's +-1.7 rad steer-joint limit, and
+# wide enough for a hysteresis band of 0.08 rad past +-pi/2.
+STEER_LIMIT = 1.65
 
 
 def clip_twist(twist, limits=BASE_MAX_VELOCITY):
@@ -57,25 +67,28 @@ def twist_to_wheels(twist, previous_steer=None, positions=WHEEL_POSITIONS,
     """Map a base twist to per-wheel steer angles and wheel speeds.
 
     :param twist: ``(3,)`` ``vx, vy, w`` in the base frame (not clipped here)
-    :param previous_steer: ``(4,)`` current steer targets, rad, kept by wheels that stand still;
-        None means 0
+    :param previous_steer: ``(4,)`` current steer targets, rad: standing wheels keep them and
+        moving wheels take the equivalent angle nearest them; None means 0
     :param positions: ``(4, 2)`` steer-axis positions, m
     :param radius: wheel radius, m
-    :param min_speed: contact speed below which a wheel keeps its steer angle, m/s
-    :returns: ``(steer (4,) rad in [-pi/2, pi/2], speed (4,) rad/s)``
+    :param min_speed: contact speed below which a wheel keeps its steer angle and stops, m/s
+    :returns: ``(steer (4,) rad in [-STEER_LIMIT, STEER_LIMIT], speed (4,) rad/s)``
     """
     v = wheel_velocities(twist, positions)
     mag = np.hypot(v[:, 0], v[:, 1])
-    steer = np.arctan2(v[:, 1], v[:, 0])
+    raw = np.arctan2(v[:, 1], v[:, 0])
     speed = mag / radius
-    # Facing backwards and spinning backwards is the same wheel motion, a smaller steer.
-    high = steer > HALF_PI
-    low = steer < -HALF_PI
-    steer = np.where(high, steer - math.pi, np.where(low, steer + math.pi, steer))
-    speed = np.where(high | low, -speed, speed)
+    prev = np.zeros(len(v)) if previous_steer is None else np.asarray(previous_steer, float)
+    # Candidates raw, raw - pi, raw + pi (the last two spin backwards); keep those within the
+    # steer range and take the nearest to the previous angle, raw on a tie (so +pi/2 for a
+    # sideways start). raw is within +-pi, so one candidate is always within +-pi/2.
+    cand = raw[:, None] + np.array([0.0, -math.pi, math.pi])[None]
+    dist = np.where(np.abs(cand) <= STEER_LIMIT, np.abs(cand - prev[:, None]), np.inf)
+    pick = np.argmin(dist, axis=1)
+    steer = cand[np.arange(len(v)), pick]
+    speed = np.where(pick != 0, -speed, speed)
     still = mag < min_speed
     if np.any(still):
-        prev = np.zeros(len(v)) if previous_steer is None else np.asarray(previous_steer, float)
         steer = np.where(still, prev, steer)
         speed = np.where(still, 0.0, speed)
     return steer, speed
