@@ -92,12 +92,6 @@ def _push_snapshot_index(goals):
     return (0,)
 
 
-# Ours, not the shipped default (owned by the planner config): with the planner's base noise at
-# [0.3, 0.3, 0.5] the base keeps dithering around the goal (0.05-0.3 m/s, yaw wandering 1 rad)
-# and the hand crosses the tolerance without holding it for 0.25 s (2/5 reached); a third of it
-# lets the base settle (4/5). Recorded in results.json meta and the report.
-MOBILE_OVERRIDES = {'hmppi_planner': {'base_noise_std': [0.1, 0.1, 0.15]}}
-
 EXPERIMENTS = {
     'compare': Experiment(
         name='compare',
@@ -115,7 +109,7 @@ EXPERIMENTS = {
         description='mobile base: goals 1-3 m away, outside the arm\'s reach from the start',
         config='mobile', modes=('hierarchical',), timeout=40.0,
         make_goals=lambda seed: goals_mod.mobile_goals(10, seed),
-        snapshot_trials=(0, 1), snapshot_every=0.25, overrides=MOBILE_OVERRIDES),
+        snapshot_trials=(0, 1), snapshot_every=0.25),
 }
 
 
