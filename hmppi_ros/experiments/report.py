@@ -379,7 +379,8 @@ def snapshot_strip(frames, path, title):
         ax.set_title(f'({letter}) t = {t:.2f} s' + (f'\n{cap}' if cap else ''), fontsize=9)
         ax.axis('off')
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    # Leave the top band to the title so it does not run into the frame captions.
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.9))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -328,6 +328,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
             if close:
                 close()
 
+    shutil.rmtree(out / 'snapshots' / 'frames', ignore_errors=True)
     summary = rp.make_summary(trials, records)
     meta = {'command': command, 'config': str(config), 'goals_file': goals_file,
             'seed': seed, 'modes': list(modes), 'timeout_s': timeout, 'ros': bool(ros),
