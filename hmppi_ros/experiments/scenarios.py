@@ -348,7 +348,7 @@ def _rates(runners):
         sim = getattr(r, 'sim_cfg', None)
         if sim is not None:
             return {'physics': sim.physics_rate, 'planner': r.planner_cfg.rate,
-                    'controller': r.ctrl_cfg.rate}
+                    'controller': r.ctrl_cfg.rate, 'gravity_m_s2': sim.gravity}
     return {}
 
 
@@ -527,7 +527,7 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               'results are not affected.',
               '']
     if exp.name == 'compare':
-        lines += _compare_section(summary, modes)
+        lines += _compare_section(summary, modes, meta)
     elif exp.name == 'push':
         lines += _push_section(trials, summary, modes)
     elif exp.name == 'mobile':
@@ -591,7 +591,7 @@ def _machine_text(m):
             + (f', load average {load[0]:.2f} at the end' if load else ''))
 
 
-def _compare_section(summary, modes):
+def _compare_section(summary, modes, meta):
     """The report's section IV-B table next to ours."""
     f = rp.fmt
     s = summary.get('single_level', {})
@@ -628,8 +628,11 @@ def _compare_section(summary, modes):
     return ['## Report (section IV-B) vs ours', '',
             rp.md_table(['', 'report: STORM single-level', 'report: hierarchical',
                          'ours: single-level', 'ours: hierarchical'], rows), '',
-            'The report ran one goal with gravity off on an RTX 3090 Ti; ours run the built-in '
-            'goals with gravity on, CPU only, in lock-step on sim time.', '']
+            'The report ran one goal with gravity off on an RTX 3090 Ti; ours run '
+            f'{"the goal file" if meta.get("goals_file") else "the built-in goals"} with '
+            f'gravity {meta["rates_hz"].get("gravity_m_s2")} m/s^2, CPU only, '
+            + ('over the ROS stack in real time.' if meta.get('ros')
+               else 'in lock-step on sim time.'), '']
 
 
 def _push_section(trials, summary, modes):
