@@ -14,7 +14,9 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.clock import Clock, ClockType
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -77,6 +79,30 @@ def sim_seconds(node):
     :param node: an rclpy node
     """
     return node.get_clock().now().nanoseconds * 1e-9
+
+
+def on_clock_jump_back(node, callback):
+    """Call ``callback(seconds)`` whenever the node's clock jumps backwards.
+
+    With ``use_sim_time`` that happens when a restarted simulator publishes ``/clock`` from zero
+    again. Measured with rclpy Jazzy (EventsExecutor and SingleThreadedExecutor alike): sim-time
+    timers keep firing after such a jump (rcl re-arms them one period after the new time), and
+    this jump callback runs once, in the executor thread, from the ``/clock`` subscription. What
+    does not recover by itself is node state keyed by time (last stamps, reference ages, warm
+    starts), so the nodes reset it here.
+
+    :param node: an rclpy node
+    :param callback: ``f(seconds_back)``
+    :returns: the jump handle; keep a reference (dropping it unregisters the callback)
+    """
+    def post(jump):
+        delta = jump.delta.nanoseconds * 1e-9
+        if delta < 0.0:
+            callback(-delta)
+
+    threshold = JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                              on_clock_change=False)
+    return node.get_clock().create_jump_callback(threshold, post_callback=post)
 
 
 def set_torch_threads(n=1):
@@ -191,7 +217,12 @@ def run(node_factory, args=None, spin=None):
     :param spin: optional ``f(node, executor)`` replacing :func:`spin_forever`
     """
     set_torch_threads(1)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:
+        # A missing or malformed --params-file, a bad --ros-args rule: rcl says which.
+        print(f'[error] could not start: {str(exc).split(", at ")[0]}', file=sys.stderr)
+        return 2
     install_signal_handlers()
     node = None
     code = 0

@@ -9,9 +9,15 @@ publishes them on ``effort_controller/commands`` (and the base twist on ``cmd_ve
 The PD law and gains come from :func:`make_computed_torque`, stable for a zero-order hold of
 one control period (DESIGN §6: STORM's torque-space gains diverge at 200 Hz on the wrist). When the
 reference is older than ``reference_timeout`` the controller holds: it tracks a one-knot
-reference at the last reference's end (or at the current pose if none came yet). When
-``joint_states`` is older than ``state_timeout`` it stops publishing, and the simulator holds
-the arm itself after its ``command_timeout``.
+reference at the last reference's end (or at the current pose if none came yet) and stops the
+base. When ``joint_states`` is older than ``state_timeout`` it stops publishing, and the
+simulator holds the arm itself after its ``command_timeout``. Both states show in
+``/diagnostics`` (level WARN with the reason; ERROR when ``/clock`` has stopped).
+
+Messages older than the last accepted one (header stamp) are ignored: ``joint_states``,
+``odom`` and ``reference_trajectory``. When the clock jumps back (a restarted simulator) the
+controller forgets its reference, stamps and warm start and holds the current pose until the
+planner's next reference; a restarted controller does the same until its first reference.
 """
 
 import time
@@ -27,6 +33,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
 from . import msgs
+from . import validation
 from .core.config import ControllerConfig
 from .core.types import Reference
 from .ros_params import declare_config, default_sim_time
@@ -73,8 +80,21 @@ class ControllerNode(Node):
         self.ref = None          # the newest reference from the planner
         self.ref_stamp = None    # its header stamp, sim s
         self.holding = None      # None until the first cycle; then True/False
+        self.hold_events = 0
+        self.hold_where = 'the current pose'
+        self.jumps_back = 0
         self.stale_skips = 0
+        self.state_stale = False  # the last cycle found joint_states too old to command
+        self.state_age = 0.0
+        self.bad_torques = 0
+        self.bad_states = 0
+        self.dropped_refs = 0
         self.last_info = {}
+        self.gates = {'joint_states': validation.StampGate(), 'odom': validation.StampGate(),
+                      'reference_trajectory': validation.StampGate()}
+        self.clock = validation.ClockMonitor()
+        self.throttle = validation.LogThrottle(1.0)
+        self.jump_handle = bn.on_clock_jump_back(self, self.on_clock_back)
 
         self.pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                              bn.QOS_STREAM)
@@ -103,31 +123,85 @@ class ControllerNode(Node):
     # ----------------------------------------------------------------------------------------
     # Inputs.
 
+    def _in_order(self, topic, msg):
+        """Return True when ``msg``'s stamp is not older than the topic's last accepted one.
+
+        :param topic: gate name
+        :param msg: a message with a header
+        """
+        gate = self.gates[topic]
+        t = msgs.to_sec(msg.header.stamp)
+        if gate.accept(t):
+            return True
+        self._warn_throttled(f'ignored {topic} stamped {t:.3f} s: older than the last '
+                             f'accepted ({gate.last:.3f} s)', key=topic)
+        return False
+
+    def _warn_throttled(self, text, key=None):
+        """Log ``text`` at most once a second per kind of fault.
+
+        :param text: the warning
+        :param key: throttle key (default :func:`~hmppi_ros.validation.reason_key` of text)
+        """
+        key = key or validation.reason_key(text)
+        if self.throttle.ready(key, time.monotonic()):
+            more = self.throttle.take_suppressed(key)
+            self.get_logger().warn(text + (f' ({more} more since the last note)' if more else ''))
+
     def on_joint_states(self, msg):
         """Keep the newest joint state and when it arrived (for the latency figure)."""
+        if not self._in_order('joint_states', msg):
+            return
         self.js = msg
         self.js_wall = time.perf_counter()
 
     def on_odom(self, msg):
         """Keep the newest base odometry."""
-        self.odom = msg
+        if self._in_order('odom', msg):
+            self.odom = msg
 
     def on_reference(self, msg):
-        """Convert and track a new reference; malformed ones are dropped with a warning."""
+        """Convert and track a new reference; malformed or stale ones are dropped."""
         try:
             ref = msgs.trajectory_to_reference(msg)
             if self.mobile and ref.base is None:
                 raise ValueError('mobile controller needs base_x, base_y, base_yaw')
+        except ValueError as exc:
+            self.dropped_refs += 1
+            self._warn_throttled(f'dropped reference_trajectory: {exc}')
+            return
+        if not self._in_order('reference_trajectory', msg):
+            return
+        try:
             self.ctrl.set_reference(ref)
         except ValueError as exc:
-            self.get_logger().warn(f'dropped reference_trajectory: {exc}',
-                                   throttle_duration_sec=1.0)
+            self.dropped_refs += 1
+            self._warn_throttled(f'dropped reference_trajectory: {exc}')
             return
+        if self.holding or self.ref is None:
+            self.get_logger().info('reference received: tracking'
+                                   + (' (the first one)' if self.ref is None else ''))
         self.ref = ref
         self.ref_stamp = msgs.to_sec(msg.header.stamp)
-        if self.holding:
-            self.get_logger().info('reference received: tracking')
         self.holding = False
+
+    def on_clock_back(self, seconds):
+        """The clock jumped back (a restarted sim): drop everything keyed by the old time.
+
+        :param seconds: size of the jump, s
+        """
+        self.get_logger().warn(f'sim time jumped back by {seconds:.3f} s (simulator '
+                               'restarted?): dropped the reference and the warm start; holding '
+                               'the current pose until the next reference')
+        self.jumps_back += 1
+        for gate in self.gates.values():
+            gate.reset()
+        self.ctrl.reset()
+        self.js = None
+        self.odom = None
+        self.ref = None
+        self.ref_stamp = None
+        self.holding = False  # so the next cycle logs the hold at the current pose
 
     # ----------------------------------------------------------------------------------------
     # Control.
@@ -138,15 +212,19 @@ class ControllerNode(Node):
         if fresh or self.holding:
             return
         if self.ref is not None:
-            q, base = self.ref.q[-1], None if self.ref.base is None else self.ref.base[-1]
+            # The base stops where it is (zero twist while holding), so hold it there too.
+            q, base = self.ref.q[-1], state.base
             where = 'the last reference end'
         else:
             q, base = state.q, state.base
             where = 'the current pose'
         self.ctrl.set_reference(hold_reference(now, q, base))
         if self.holding is not None or self.ref is not None:
+            self.hold_events += 1
             self.get_logger().warn(f'no fresh reference_trajectory (timeout '
-                                   f'{self.cfg.reference_timeout} s): holding at {where}')
+                                   f'{self.cfg.reference_timeout} s): holding at {where}'
+                                   + (', base stopped' if self.mobile else ''))
+        self.hold_where = where
         self.holding = True
 
     def control(self):
@@ -155,12 +233,31 @@ class ControllerNode(Node):
             return
         t0 = time.perf_counter()
         now = bn.sim_seconds(self)
-        state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+        try:
+            state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+            parts = (state.q, state.qd) + ((state.base, state.base_vel) if self.mobile else ())
+            if not all(np.all(np.isfinite(v)) for v in parts):
+                raise ValueError('non-finite joint_states or odom')
+        except ValueError as exc:
+            self.bad_states += 1
+            self.get_logger().error(f'control cycle skipped: {exc}', throttle_duration_sec=1.0)
+            return
         age = now - state.time
+        self.state_age = age
+        # Only an old state stops the commands: one newer than our clock (a starved process
+        # reads /clock late) is the freshest there is.
         if age > self.cfg.state_timeout:
             # No fresh measurement: publish nothing and let the sim's command timeout hold.
+            if not self.state_stale:
+                self.get_logger().warn(f'joint_states is {1e3 * age:.0f} ms old (state_timeout '
+                                       f'{1e3 * self.cfg.state_timeout:.0f} ms): not commanding'
+                                       '; the simulator holds the arm')
+            self.state_stale = True
             self.stale_skips += 1
             return
+        if self.state_stale:
+            self.get_logger().info('joint_states fresh again: commanding')
+        self.state_stale = False
         self._maybe_hold(now, state)
         try:
             cmd = self.ctrl.step(state)
@@ -168,9 +265,16 @@ class ControllerNode(Node):
             self.get_logger().error(f'control cycle skipped: {exc}', throttle_duration_sec=1.0)
             return
         tau = self.torque.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
+        if not np.all(np.isfinite(tau)):
+            # The sim would drop it anyway; not sending it keeps its watchdog honest.
+            self.bad_torques += 1
+            self.get_logger().error('non-finite torques computed: not sent',
+                                    throttle_duration_sec=1.0)
+            return
         self.pub_cmd.publish(msgs.float64_array(tau, msg=self.msg_cmd))
         if self.mobile:
-            self.pub_twist.publish(msgs.twist(cmd.base_twist, msg=self.msg_twist))
+            twist = np.zeros(3) if self.holding else cmd.base_twist
+            self.pub_twist.publish(msgs.twist(twist, msg=self.msg_twist))
         t1 = time.perf_counter()
         self.win.tick(1e3 * (t1 - t0))
         self.win_latency.tick(1e3 * (t1 - self.js_wall))
@@ -183,15 +287,26 @@ class ControllerNode(Node):
     def publish_diagnostics(self):
         """1 Hz: achieved rate, compute ms, state->torque latency, hold status."""
         now = bn.sim_seconds(self)
+        wall_now = time.monotonic()
+        self.clock.update(now, wall_now)
         wall_rate, sim_rate = self.win.rate(now)
+        ref_age = -1.0 if self.ref_stamp is None else now - self.ref_stamp
         values = {
             'rate_hz': sim_rate if sim_rate is not None else wall_rate,
             'rate_wall_hz': wall_rate,
             'target_rate_hz': self.cfg.rate,
             'holding': bool(self.holding),
-            'reference_age_s': -1.0 if self.ref_stamp is None else now - self.ref_stamp,
+            'hold_events': self.hold_events,
+            'reference_age_s': ref_age,
+            'state_stale': self.state_stale,
             'stale_state_skips': self.stale_skips,
             'torque_clipped_cycles': self.torque.clipped_count,
+            'non_finite_torques': self.bad_torques,
+            'bad_states': self.bad_states,
+            'dropped_references': self.dropped_refs,
+            'ignored_out_of_order': sum(g.ignored for g in self.gates.values()),
+            'clock_jumps_back': self.jumps_back,
+            'clock_stalled_s': self.clock.stalled_for(wall_now),
             'kp': self.kp,
             'kd': self.kd,
         }
@@ -201,9 +316,23 @@ class ControllerNode(Node):
         for k in ('cost', 'ess'):
             if k in self.last_info:
                 values[k] = float(self.last_info[k])
-        level, message = 'ok', 'holding' if self.holding else 'tracking'
+        level, message = 'ok', 'tracking'
+        if self.holding:
+            level = 'warn'
+            message = f'holding at {self.hold_where}: ' + (
+                'no reference yet' if self.ref_stamp is None else
+                f'reference_trajectory {ref_age:.2f} s old (timeout '
+                f'{self.cfg.reference_timeout:g} s)')
         if self.js is None:
             level, message = 'warn', 'waiting for joint_states'
+        elif self.state_stale:
+            level, message = 'warn', (f'not commanding: joint_states {1e3 * self.state_age:.0f}'
+                                      ' ms old; the simulator holds the arm')
+        if self.clock.stalled(wall_now):
+            level = 'error'
+            message = ('no /clock yet' if now == 0.0 else
+                       f'/clock stopped {self.clock.stalled_for(wall_now):.1f} s ago') + \
+                ' (is hmppi_sim running?); ' + message
         st = msgs.diagnostic_status('hmppi_controller: control', values, level, message)
         self.pub_diag.publish(msgs.diagnostic_array(self.get_clock().now().to_msg(), [st]))
         for w in (self.win, self.win_latency, self.win_age):

@@ -9,6 +9,16 @@ itself, at its own rate, and no controller should run.
 < ``goal_orientation_tolerance`` held for 0.25 s of sim time. The error comes from ``ee_pose``
 (the simulator's true hand pose, 100 Hz) so the hold is timed finely; without ``ee_pose`` the
 planner's own forward kinematics of the joint state is used at the planning rate.
+
+Bad input never stops the planner: a goal with non-finite values, a zero quaternion or a
+foreign frame is rejected with a log line (a non-unit quaternion is normalised, with a note);
+a goal outside the workspace (:func:`~hmppi_ros.validation.reach_check`) is accepted but
+reported unreachable in ``/diagnostics`` (WARN), and the planner aims at the closest reachable
+point instead. ``joint_states``, ``odom``, ``ee_pose`` and ``goal_pose`` older than the last
+accepted message (header stamp) are ignored. A joint state older than :data:`STATE_STALE_S`
+is not planned from. When the clock jumps back (a restarted simulator) the warm start, the
+stamps and the goal timer are reset and planning resumes from the new state with the same
+goal; a restarted planner starts from the current state with its default (parameter) goal.
 """
 
 import time
@@ -24,6 +34,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
 from . import msgs
+from . import validation
 from .core.config import PlannerConfig
 from .ros_params import declare_config, default_sim_time
 
@@ -32,6 +43,10 @@ HOLD_S = 0.25
 # is often map; odom starts at the world origin on the mobile base).
 WORLD_FRAMES = ('', 'world', 'map', 'odom')
 EE_POSE_STALE_S = 0.5
+# No plan from a joint state older than this (sim s): its reference would be stale on arrival.
+STATE_STALE_S = 0.5
+# A rejected goal keeps the diagnostics at WARN for this long (wall s), so a monitor sees it.
+REJECTION_SHOWN_S = 5.0
 LIVE = ('goal_position', 'goal_orientation', 'goal_tolerance', 'goal_orientation_tolerance')
 
 
@@ -108,6 +123,21 @@ class PlannerNode(Node):
         self.odom = None
         self.ee_time = None
         self.last_plan = None
+        self.reach = validation.Reach(True, self.goal[0].copy(), 0.0)
+        self.rejected_goals = 0
+        self.last_rejection = ''
+        self.rejection_wall = None
+        self.stale_skips = 0
+        self.state_stale = False
+        self.jumps_back = 0
+        self.gates = {'joint_states': validation.StampGate(), 'odom': validation.StampGate(),
+                      'ee_pose': validation.StampGate(),
+                      'goal_pose': validation.StampGate(unstamped_ok=True)}
+        self.clock = validation.ClockMonitor()
+        self.throttle = validation.LogThrottle(1.0)
+        self.jump_handle = bn.on_clock_jump_back(self, self.on_clock_back)
+        # The default goal goes through the same checks as any other (reach, quaternion).
+        self.set_goal(cfg.goal_position, cfg.goal_orientation, 'parameters', quiet=True)
 
         if self.single:
             from .core.computed_torque import make_computed_torque
@@ -144,17 +174,40 @@ class PlannerNode(Node):
     # ----------------------------------------------------------------------------------------
     # Inputs.
 
+    def _in_order(self, topic, msg):
+        """Return True when ``msg``'s stamp is not older than the topic's last accepted one.
+
+        :param topic: gate name
+        :param msg: a message with a header
+        """
+        gate = self.gates[topic]
+        t = msgs.to_sec(msg.header.stamp)
+        if gate.accept(t):
+            return True
+        if self.throttle.ready(topic, time.monotonic()):
+            more = self.throttle.take_suppressed(topic)
+            self.get_logger().warn(f'ignored {topic} stamped {t:.3f} s: older than the last '
+                                   f'accepted ({gate.last:.3f} s)'
+                                   + (f' ({more} more since the last note)' if more else ''))
+        return False
+
     def on_joint_states(self, msg):
         """Keep the newest joint state (converted only when a cycle uses it)."""
-        self.js = msg
+        if self._in_order('joint_states', msg):
+            self.js = msg
 
     def on_odom(self, msg):
         """Keep the newest base odometry."""
-        self.odom = msg
+        if self._in_order('odom', msg):
+            self.odom = msg
 
     def on_ee_pose(self, msg):
         """Update the goal-reached tracker from the true hand pose."""
+        if not self._in_order('ee_pose', msg):
+            return
         pos, quat = msgs.pose_arrays(msg)
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
+            return
         t = msgs.to_sec(msg.header.stamp)
         self.ee_time = t
         self.tracker.update(t, float(np.linalg.norm(pos - self.goal[0])),
@@ -164,11 +217,28 @@ class PlannerNode(Node):
         """Validate and apply a goal from ``goal_pose`` (world frame)."""
         pos, quat = msgs.pose_arrays(msg)
         if msg.header.frame_id not in WORLD_FRAMES:
-            self.get_logger().error(
-                f'goal_pose rejected: frame "{msg.header.frame_id}" is not the world frame '
-                f'(accepted: {", ".join(repr(f) for f in WORLD_FRAMES)}; no TF here)')
+            self._reject('goal_pose', f'frame "{msg.header.frame_id}" is not the world frame '
+                         f'(accepted: {", ".join(repr(f) for f in WORLD_FRAMES)}; no TF here)')
             return
-        self.set_goal(pos, quat, 'goal_pose')
+        gate = self.gates['goal_pose']
+        t = msgs.to_sec(msg.header.stamp)
+        if not gate.check(t):
+            self._reject('goal_pose', f'stamp {t:.3f} s is older than the last accepted goal '
+                         f'({gate.last:.3f} s)')
+            return
+        if self.set_goal(pos, quat, 'goal_pose'):
+            gate.commit(t)  # a rejected goal does not move the order on
+
+    def _reject(self, source, why):
+        """Log and count a rejected goal; the diagnostics show it for a few seconds.
+
+        :param source: where the goal came from
+        :param why: the reason
+        """
+        self.rejected_goals += 1
+        self.last_rejection = f'goal from {source} rejected: {why}'
+        self.rejection_wall = time.monotonic()
+        self.get_logger().error(self.last_rejection + '; keeping the current goal')
 
     def on_params(self, names):
         """Apply accepted runtime parameter changes (goal and tolerances)."""
@@ -178,27 +248,54 @@ class PlannerNode(Node):
         if {'goal_position', 'goal_orientation'} & set(names):
             self.set_goal(self.cfg.goal_position, self.cfg.goal_orientation, 'parameters')
 
-    def set_goal(self, position, quaternion, source):
-        """Check a goal, hand it to the planner and restart the reached timer.
+    def set_goal(self, position, quaternion, source, quiet=False):
+        """Check a goal, hand it (or its closest reachable point) to the planner.
+
+        Also restarts the reached timer.
 
         :param position: ``(3,)`` m, world
         :param quaternion: ``(4,)`` x y z w
         :param source: where it came from, for the log
+        :param quiet: log only problems (the default goal at start-up)
         :returns: True when accepted
         """
         try:
             pos, quat, note = msgs.check_goal(position, quaternion)
-            self.planner.set_goal(pos, quat)
+            reach = validation.reach_check(pos, mobile=self.mobile, arm_mount=self.cfg.arm_mount)
+            self.planner.set_goal(reach.target, quat)
         except ValueError as exc:
-            self.get_logger().error(f'goal from {source} rejected: {exc}')
+            self._reject(source, str(exc))
             return False
         if note:
-            self.get_logger().info(f'goal from {source}: {note}')
+            self.get_logger().warn(f'goal from {source}: {note}')
         self.goal = (pos, quat)
-        self.tracker.new_goal(bn.sim_seconds(self))
-        self.get_logger().info(f'new goal from {source}: position {np.round(pos, 4).tolist()} m,'
-                               f' orientation {np.round(quat, 4).tolist()}')
+        self.reach = reach
+        self.tracker.new_goal(None if quiet else bn.sim_seconds(self))
+        if not reach.reachable:
+            self.get_logger().warn(
+                f'goal from {source} is unreachable: {reach.reason}; going as close as it can, '
+                f'to {np.round(reach.target, 4).tolist()} ({reach.shortfall:.3f} m short)')
+        if not quiet:
+            self.get_logger().info(f'new goal from {source}: position '
+                                   f'{np.round(pos, 4).tolist()} m, orientation '
+                                   f'{np.round(quat, 4).tolist()}')
         return True
+
+    def on_clock_back(self, seconds):
+        """The clock jumped back (a restarted sim): restart planning from the new state.
+
+        :param seconds: size of the jump, s
+        """
+        self.get_logger().warn(f'sim time jumped back by {seconds:.3f} s (simulator '
+                               'restarted?): reset the warm start and the goal timer; same goal')
+        self.jumps_back += 1
+        for gate in self.gates.values():
+            gate.reset()
+        self.planner.reset()
+        self.js = None
+        self.odom = None
+        self.ee_time = None
+        self.tracker.new_goal(None)
 
     # ----------------------------------------------------------------------------------------
     # Planning.
@@ -209,8 +306,22 @@ class PlannerNode(Node):
             self.skipped += 1
             return
         t0 = time.perf_counter()
+        now = bn.sim_seconds(self)
         try:
             state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+            # Only an old state is skipped: one newer than our clock (a starved process reads
+            # /clock late) is the freshest there is.
+            if now - state.time > STATE_STALE_S:
+                if not self.state_stale:
+                    self.get_logger().warn(f'joint_states is {now - state.time:.2f} s old: not '
+                                           'planning until a fresh one arrives')
+                self.state_stale = True
+                self.stale_skips += 1
+                self.skipped += 1
+                return
+            if self.state_stale:
+                self.get_logger().info('joint_states fresh again: planning')
+            self.state_stale = False
             self.planner.set_state(state)
             plan = self.planner.optimize()
         except (ValueError, RuntimeError) as exc:
@@ -228,10 +339,26 @@ class PlannerNode(Node):
                                                               mobile=self.mobile))
         if self.ee_time is None or state.time - self.ee_time > EE_POSE_STALE_S:
             # No simulator hand pose (a real robot, say): use our own kinematics instead.
-            pos_err, ori_err = self.planner.goal_error(state)
+            pos_err, ori_err = self._goal_error(state)
             self.tracker.update(state.time, pos_err, ori_err)
         self.last_plan = plan
         self.win.tick(1e3 * (time.perf_counter() - t0))
+
+    def _goal_error(self, state):
+        """Return the hand's error to the goal the user asked for (not the reachable target).
+
+        :param state: :class:`~hmppi_ros.core.types.RobotState`
+        """
+        pos_err, ori_err = self.planner.goal_error(state)
+        if not self.reach.reachable:
+            import torch
+            opts = {'dtype': self.planner.dtype, 'device': self.planner.device}
+            q = torch.as_tensor(np.asarray(state.q, float).reshape(1, 7), **opts)
+            base = (torch.as_tensor(np.asarray(state.base, float).reshape(1, 3), **opts)
+                    if self.mobile else None)
+            p = self.planner.kinematics.forward(q, base)[0][0].cpu().numpy().astype(float)
+            pos_err = float(np.linalg.norm(p - self.goal[0]))
+        return pos_err, ori_err
 
     # ----------------------------------------------------------------------------------------
     # Diagnostics.
@@ -239,6 +366,8 @@ class PlannerNode(Node):
     def publish_diagnostics(self):
         """1 Hz: achieved rate, compute ms (median, max), goal errors, goal_reached."""
         now = bn.sim_seconds(self)
+        wall_now = time.monotonic()
+        self.clock.update(now, wall_now)
         wall_rate, sim_rate = self.win.rate(now)
         tr = self.tracker
         values = {
@@ -251,6 +380,14 @@ class PlannerNode(Node):
             'time_to_goal_s': -1.0 if tr.time_to_goal is None else tr.time_to_goal,
             'goal_position': self.goal[0],
             'goal_orientation': self.goal[1],
+            'goal_reachable': self.reach.reachable,
+            'planner_target': self.reach.target,
+            'rejected_goals': self.rejected_goals,
+            'last_rejected_goal': self.last_rejection or '-',
+            'ignored_out_of_order': sum(g.ignored for g in self.gates.values()),
+            'stale_state_skips': self.stale_skips,
+            'clock_jumps_back': self.jumps_back,
+            'clock_stalled_s': self.clock.stalled_for(wall_now),
             'mode': self.cfg.mode,
             'skipped_cycles': self.skipped,
         }
@@ -263,8 +400,22 @@ class PlannerNode(Node):
                 if k in self.last_plan.info:
                     values[k] = float(self.last_plan.info[k])
         level, message = 'ok', 'goal reached' if tr.reached else 'moving to the goal'
+        if not self.reach.reachable:
+            level = 'warn'
+            message = (f'goal unreachable ({self.reach.reason}): going as close as it can, '
+                       f'{self.reach.shortfall:.3f} m short')
+        if self.rejection_wall is not None and wall_now - self.rejection_wall < REJECTION_SHOWN_S:
+            level = 'warn'
+            message = f'{self.last_rejection}; {message}'
         if self.js is None:
             level, message = 'warn', 'waiting for joint_states'
+        elif self.state_stale:
+            level, message = 'warn', 'not planning: joint_states stale'
+        if self.clock.stalled(wall_now):
+            level = 'error'
+            message = ('no /clock yet' if now == 0.0 else
+                       f'/clock stopped {self.clock.stalled_for(wall_now):.1f} s ago') + \
+                ' (is hmppi_sim running?); ' + message
         st = msgs.diagnostic_status('hmppi_planner: planning', values, level, message)
         self.pub_diag.publish(msgs.diagnostic_array(self.get_clock().now().to_msg(), [st]))
         self.win.reset(now)

@@ -12,8 +12,10 @@ import copy
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
+from . import validation
 from .core import config as cfgmod
 
 
@@ -88,11 +90,34 @@ class ParamBinder:
         self._coerce_int_overrides()
         node.add_on_set_parameters_callback(self._on_set)
         for name, spec in self.specs.items():
-            node.declare_parameter(name, spec.default,
-                                   descriptor(spec, read_only=name not in self.live))
+            try:
+                node.declare_parameter(name, spec.default,
+                                       descriptor(spec, read_only=name not in self.live))
+            except ParameterException as exc:
+                # One line naming node and key; the caller exits non-zero without a traceback.
+                raise cfgmod.ConfigError(f'node {node.get_fully_qualified_name()}: '
+                                         f'{validation.parameter_error(name, exc)}') from None
         self._declaring = False
+        self._check_unknown_overrides()
         self.config = self.read()
         node.add_post_set_parameters_callback(self._post_set)
+
+    def _check_unknown_overrides(self):
+        """Refuse parameters given for this node that it does not have (typos, old names).
+
+        rclpy silently ignores an override nobody declares, so ``-p rtae:=100.0`` would run
+        with the default rate; the YAML loader of the lock-step runner refuses the same file.
+
+        :raises ConfigError: naming each unknown key, with the closest known name
+        """
+        overrides = getattr(self.node, '_parameter_overrides', None)
+        if not isinstance(overrides, dict):
+            return
+        declared = set(self.specs) | set(self.node._parameters)
+        unknown = validation.unknown_parameters(overrides, declared)
+        if unknown:
+            raise cfgmod.ConfigError(validation.describe_unknown(
+                unknown, self.node.get_fully_qualified_name()))
 
     def _coerce_int_overrides(self):
         """Accept ``rate: 200`` for a double parameter (a common YAML slip) as ``200.0``.

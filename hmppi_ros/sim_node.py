@@ -8,7 +8,10 @@ instead of bursting for ever (the real-time factor in ``/diagnostics`` shows it)
 
 Commands follow the ros2_control effort convention: the latest torque vector is held (zero-order
 hold) every step until a newer one arrives; after ``command_timeout`` of sim time without one the
-arm holds itself (gravity compensation plus ``hold_damping``).
+arm holds itself (gravity compensation plus ``hold_damping``) and the base stops. The switch is
+logged once each way and shown in ``/diagnostics`` (level WARN while holding). Malformed commands
+(wrong length, non-finite) are dropped; torques beyond the Franka limits are clipped; both are
+counted in ``/diagnostics``.
 """
 
 import time
@@ -25,7 +28,8 @@ from std_srvs.srv import Trigger
 
 from . import base_node as bn
 from . import msgs
-from .core.config import SimConfig
+from . import validation
+from .core.config import SimConfig, TAU_MAX
 from .ros_params import declare_config
 
 # Catch-up policy after a late tick: at most this many steps back to back before serving
@@ -33,9 +37,31 @@ from .ros_params import declare_config
 MAX_BURST = 10
 MAX_LAG_S = 0.05
 SCHED_PRIORITY = 50
+# Braking of the hold (ours): on top of hold_damping, every joint decelerates as
+# qdd = -rate * qd through the mass matrix. A plain joint damping that stops the shoulder in
+# 0.1 s would be unstable on the wrist at 1 kHz (M_77 ~ 0.004 kg*m^2, DESIGN §6); scaled by M
+# every joint stops with the same 0.1 s time constant (rate * dt = 0.01, far from unstable).
+# Without it an arm moving at 0.26 m/s coasted 21 cm after its controller died.
+HOLD_BRAKE_RATE = 10.0  # 1/s
 
 LIVE = ('command_timeout', 'hold_damping', 'max_push_force', 'max_push_duration',
         'push.link', 'push.force', 'push.torque', 'push.duration')
+
+
+def hold_torque(world, damping, brake_rate=HOLD_BRAKE_RATE):
+    """Return the holding torque ``C qd + g - M (brake_rate qd) - damping qd`` of a world.
+
+    Gravity compensation plus joint damping, part of it scaled by the mass matrix (see
+    :data:`HOLD_BRAKE_RATE`). One inverse-dynamics call (``M qdd + C qd + g`` with
+    ``qdd = -brake_rate qd``), about 2 us; :meth:`World.step` clips it to the torque limits.
+
+    :param world: :class:`~hmppi_ros.sim.world.World`
+    :param damping: plain joint damping, N*m*s/rad
+    :param brake_rate: 1/s
+    """
+    q, qd = world.joint_state()
+    return (world.dynamics_model().inverse_dynamics(q, qd, -brake_rate * qd)
+            - float(damping) * qd)
 
 
 class SimNode(Node):
@@ -58,8 +84,16 @@ class SimNode(Node):
         self.twist = np.zeros(3)
         self.twist_time = -1.0
         self.holding = True
+        self.hold_events = 0
+        self.hold_start = 0.0       # published sim time the current/last hold began
+        self.last_cmd_sim = None    # published sim time of the last accepted command
         self.pushes = 0
         self.dropped_cmds = 0
+        self.clipped_cmds = 0
+        self.clip_steps_before = 0  # world.clip_count restarts at ~/reset; this keeps the sum
+        self.clip_steps_logged = 0
+        self.tau_max = np.asarray(TAU_MAX)
+        self.throttle = validation.LogThrottle(1.0)
         self.state = self.world.state()
 
         self.pub_clock = self.create_publisher(Clock, '/clock', bn.QOS_STREAM)
@@ -100,6 +134,8 @@ class SimNode(Node):
             f'{self.cfg.robot} world at {self.cfg.physics_rate:g} Hz, '
             f'{"real time" if self.cfg.real_time else "as fast as possible"}, '
             f'ee_pose every {self.pose_every} steps')
+        self.get_logger().info('holding the arm (gravity compensation, damping, braking) '
+                               'until the first torque command')
         self.publish_state()
 
     # ----------------------------------------------------------------------------------------
@@ -114,11 +150,13 @@ class SimNode(Node):
         t = self.world.time
         if self.tau is not None and t - self.tau_time <= self.cfg.command_timeout:
             tau = self.tau
-            self.holding = False
+            if self.holding:
+                self._hold_changed(False)
         else:
             # No fresh command: gravity compensation plus damping keeps the arm where it is.
-            tau = self.world.hold_torque(self.cfg.hold_damping)
-            self.holding = True
+            tau = self.hold_torque()
+            if not self.holding:
+                self._hold_changed(True)
         twist = None
         if self.mobile:
             fresh = t - self.twist_time <= self.cfg.command_timeout
@@ -127,6 +165,29 @@ class SimNode(Node):
         self.state = self.world.state()
         self.steps += 1
         self.publish_state()
+
+    def hold_torque(self):
+        """Return the torque that holds the arm now (see :func:`hold_torque`)."""
+        return hold_torque(self.world, self.cfg.hold_damping)
+
+    def _hold_changed(self, holding):
+        """Log the watchdog's switch once each way (called on the transition step only).
+
+        :param holding: True when the hold engages
+        """
+        self.holding = holding
+        now = self.sim_time()
+        if holding:
+            self.hold_events += 1
+            self.hold_start = now
+            self.get_logger().warn(
+                f'no valid torque command for {1e3 * self.cfg.command_timeout:.0f} ms (last at '
+                f't = {self.last_cmd_sim:.3f} s): holding the arm (gravity compensation, '
+                f'damping {self.cfg.hold_damping:g} N*m*s/rad, braking at {HOLD_BRAKE_RATE:g}/s)'
+                + (', base stopped' if self.mobile else ''))
+        else:
+            self.get_logger().info(f'torque commands resumed after {now - self.hold_start:.3f} '
+                                   's of holding')
 
     def publish_state(self):
         """Publish /clock and joint_states (every step), ee_pose and odom (every N steps)."""
@@ -188,19 +249,35 @@ class SimNode(Node):
             tau = msgs.effort_command(msg, 7)
         except ValueError as exc:
             self.dropped_cmds += 1
-            self.get_logger().warn(f'dropped effort_controller/commands: {exc}',
-                                   throttle_duration_sec=1.0)
+            self._warn_throttled(f'dropped effort_controller/commands: {exc}')
             return
+        if np.any(np.abs(tau) > self.tau_max):
+            # world.step clips every step; counted once per command here, for diagnostics.
+            self.clipped_cmds += 1
+            over = np.nonzero(np.abs(tau) > self.tau_max)[0] + 1
+            self._warn_throttled(f'torque command beyond the Franka limits on joint(s) '
+                                 f'{over.tolist()}: clipped to +-{self.tau_max[over - 1]} N*m')
         self.tau = tau
         self.tau_time = self.world.time
+        self.last_cmd_sim = self.sim_time()
         self.win_cmds.tick()
+
+    def _warn_throttled(self, text):
+        """Log ``text`` at most once a second per kind of fault (:func:`reason_key`).
+
+        :param text: the warning
+        """
+        key = validation.reason_key(text)
+        if self.throttle.ready(key, time.monotonic()):
+            more = self.throttle.take_suppressed(key)
+            self.get_logger().warn(text + (f' ({more} more since the last note)' if more else ''))
 
     def on_twist(self, msg):
         """Store a base twist command (base frame); drop non-finite ones."""
         v = msgs.twist_array(msg)
         if not np.all(np.isfinite(v)):
             self.dropped_cmds += 1
-            self.get_logger().warn('dropped non-finite cmd_vel', throttle_duration_sec=1.0)
+            self._warn_throttled('dropped non-finite cmd_vel')
             return
         self.twist = v
         self.twist_time = self.world.time
@@ -271,6 +348,7 @@ class SimNode(Node):
     def on_reset(self, request, response):
         """Restore the initial state; the published clock keeps running forward."""
         self.t_offset += self.world.time
+        self.clip_steps_before += self.world.clip_count
         self.world.reset()
         self.tau = None
         self.twist = np.zeros(3)
@@ -292,6 +370,7 @@ class SimNode(Node):
         sim_now = self.sim_time()
         rtf = (sim_now - self.win_sim0) / wall_dt
         cmd_rate, _ = self.win_cmds.rate()
+        clip_steps = self.clip_steps_before + self.world.clip_count
         values = {
             'real_time_factor': rtf,
             'step_rate_hz': wall_rate,
@@ -299,17 +378,35 @@ class SimNode(Node):
             'sim_time_s': sim_now,
             'command_rate_hz': cmd_rate,
             'holding': self.holding,
+            'hold_events': self.hold_events,
+            'last_hold_start_s': self.hold_start if self.hold_events else -1.0,
+            'last_command_s': -1.0 if self.last_cmd_sim is None else self.last_cmd_sim,
+            'command_timeout_s': self.cfg.command_timeout,
             'dropped_commands': self.dropped_cmds,
+            'clipped_commands': self.clipped_cmds,
+            'clipped_steps': clip_steps,
             'late_ticks': self.late_ticks,
             'dropped_ticks': self.dropped_ticks,
             'pushes': self.pushes,
             'sched_fifo': self.fifo,
         }
         values.update(self.win_steps.stats('step_compute_ms'))
+        if self.mobile:
+            values['clipped_twists'] = self.world.twist_clip_count
         level, message = 'ok', f'RTF {rtf:.3f}, {wall_rate:.0f} Hz'
         if self.cfg.real_time and rtf < 0.9:
             level = 'warn'
             message += ' (behind real time)'
+        if self.holding:
+            level = validation.level_max(level, 'warn')
+            if self.last_cmd_sim is None:
+                message += '; holding the arm: no torque command yet'
+            else:
+                message += (f'; holding the arm: no torque command for '
+                            f'{sim_now - self.last_cmd_sim:.2f} s')
+        if clip_steps > self.clip_steps_logged:
+            message += f'; {clip_steps - self.clip_steps_logged} steps with clipped torques'
+            self.clip_steps_logged = clip_steps
         st = msgs.diagnostic_status('hmppi_sim: physics', values, level, message,
                                     hardware_id='pybullet')
         self.pub_diag.publish(msgs.diagnostic_array(msgs.to_stamp(sim_now), [st]))

@@ -2,7 +2,8 @@
 
 PyPI has no ``ros2cli``, ``launch`` or ``rosidl_runtime_py`` (DESIGN §6), so this tool covers
 topic listing and echo (any message type, printed as YAML), goals, pushes (parameters plus a
-service call), a live status line from ``/diagnostics`` and the bench/experiment entry points.
+service call), a live status line from ``/diagnostics`` and the bench, experiment, soak and
+fault-injection entry points.
 
 Every wait here is on a graph event or a message with a timeout, never a fixed sleep: discovery
 takes 0.1 s usually and 2-2.6 s about one time in six (DESIGN §6).
@@ -478,6 +479,23 @@ def cmd_experiment(argv):
     return mod.main(argv) or 0
 
 
+def cmd_soak(argv):
+    """Delegate to hmppi_ros.tools.soak.main(argv)."""
+    from . import soak
+    return soak.main(argv) or 0
+
+
+def cmd_faults(argv):
+    """Delegate to hmppi_ros.tools.faults.main(argv)."""
+    from . import faults
+    return faults.main(argv) or 0
+
+
+# Subcommands that parse their own arguments (everything after the name is handed over).
+DELEGATED = {'bench': cmd_bench, 'experiment': cmd_experiment, 'soak': cmd_soak,
+             'faults': cmd_faults}
+
+
 # --------------------------------------------------------------------------------------------
 
 def build_parser():
@@ -542,17 +560,24 @@ def build_parser():
     sub.add_parser('bench', add_help=False, help='benchmarks (hmppi bench --help)')
     sub.add_parser('experiment', add_help=False,
                    help='experiments: NAME [--config FILE] [--goals FILE] [--out DIR] [--ros]')
+    sub.add_parser('soak', add_help=False,
+                   help='long run with pushes and goal changes: [--minutes M] [--json FILE] '
+                        '(hmppi soak --help)')
+    sub.add_parser('faults', add_help=False,
+                   help='fault injection on a fresh stack: bad input, nodes killed and '
+                        'restarted (hmppi faults --help)')
     return p
 
 
 def main(argv=None):
     """Entry point of the ``hmppi`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    # bench and experiment own their arguments: hand everything after the name over untouched.
-    if argv and argv[0] == 'bench':
-        return cmd_bench(argv[1:])
-    if argv and argv[0] == 'experiment':
-        return cmd_experiment(argv[1:])
+    # bench, experiment, soak and faults own their arguments: hand the rest over untouched.
+    if argv and argv[0] in DELEGATED:
+        try:
+            return DELEGATED[argv[0]](argv[1:])
+        except KeyboardInterrupt:
+            return 130
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -80,16 +80,60 @@ class Stack:
     def start(self):
         """Start every node; return self."""
         for name in self.nodes:
-            cmd = [sys.executable, '-m', NODES[name], '--ros-args', '--params-file',
-                   self.params_file]
-            for rule in self.overrides.get(name, []):
-                cmd += ['-p', rule]
-            log = open(self.log_dir / f'{name}.log', 'wb')
-            self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=log,
-                                                stderr=subprocess.STDOUT,
-                                                start_new_session=True)
-            log.close()
+            self.start_node(name)
         return self
+
+    def start_node(self, name):
+        """Start one node (again, after :meth:`kill`); its log is appended to.
+
+        :param name: node key (``sim``, ``planner``, ``controller``)
+        :returns: the new ``Popen``
+        """
+        cmd = [sys.executable, '-m', NODES[name], '--ros-args', '--params-file',
+               self.params_file]
+        for rule in self.overrides.get(name, []):
+            cmd += ['-p', rule]
+        restart = name in self.procs
+        log = open(self.log_dir / f'{name}.log', 'ab')
+        if restart:
+            log.write(f'--- restarted at {time.time():.6f} ---\n'.encode())
+            log.flush()
+        self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=log,
+                                            stderr=subprocess.STDOUT, start_new_session=True)
+        self.exit_codes.pop(name, None)
+        log.close()
+        return self.procs[name]
+
+    def kill(self, name, sig=signal.SIGKILL, timeout=10.0):
+        """Send ``sig`` to one node's process group and wait for it (fault injection).
+
+        :param name: node key
+        :param sig: the signal (default SIGKILL: no clean-up, as a crash)
+        :param timeout: s to wait for the exit
+        :returns: ``(exit code, wall time.time() when the signal was sent)``
+        """
+        p = self.procs[name]
+        t_sent = time.time()
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+        # A killed participant leaves its shared-memory segments and port locks behind
+        # (DESIGN §6); clear them before anything starts again (live participants are kept).
+        shm_clean()
+        return p.returncode, t_sent
+
+    def pid(self, name):
+        """Return the pid of a node's current process.
+
+        :param name: node key
+        """
+        return self.procs[name].pid
 
     def dead(self):
         """Return ``{name: exit code}`` of nodes that have exited."""

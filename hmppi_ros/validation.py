@@ -1,0 +1,320 @@
+"""Input checks and watchdog bookkeeping for the nodes, as pure Python (no rclpy, no messages).
+
+Everything here is a plain function or a small class over floats and numpy arrays, so the
+rules the nodes apply (which stamps count as stale, which goals are reachable, when a clock has
+stalled, what a bad parameter message says) are unit-tested without starting ROS.
+
+Reach (ours, from the arm's kinematics): the Panda's ``panda_hand`` frame is at most
+:data:`PANDA_REACH_M` from the shoulder (joint 2's axis, :data:`SHOULDER_HEIGHT_M` above
+``panda_link0``): 0.8579 m was the largest distance over 4 million random configurations
+within the Franka joint limits, rounded up here. The ground plane of both worlds is ``z = 0``,
+and the fingertips reach about 0.1 m beyond ``panda_hand`` (the Franka hand's TCP offset is
+0.1034 m): pointing down, they touch the floor at a hand height of :data:`HAND_CLEARANCE_M`,
+so no hand goal below :data:`MIN_HAND_Z_M` counts as reachable.
+"""
+
+from dataclasses import dataclass
+import difflib
+import math
+import re
+
+import numpy as np
+
+PANDA_REACH_M = 0.86
+SHOULDER_HEIGHT_M = 0.333
+FLOOR_Z_M = 0.0
+HAND_CLEARANCE_M = 0.1
+MIN_HAND_Z_M = FLOOR_Z_M + HAND_CLEARANCE_M
+# An unreachable goal is replaced by the closest point this far inside the reachable set: the
+# boundary itself is the fully stretched (singular) arm, where computed torque misbehaves.
+REACH_MARGIN_M = 0.03
+# Parameters rclpy or the RMW may own that no config dataclass lists.
+FOREIGN_PARAMETER_PREFIXES = ('qos_overrides.',)
+
+
+# --------------------------------------------------------------------------------------------
+# Header stamps.
+
+class StampGate:
+    """Accept messages in stamp order: one older than the last accepted is ignored.
+
+    Equal stamps pass (a repeated message is harmless). With ``unstamped_ok`` a zero stamp
+    (a publisher that never fills the header, as many goal tools do) passes without moving the
+    gate. :meth:`reset` forgets the order, e.g. after the clock jumped back (a restarted sim
+    starts its stamps at zero again).
+
+    :param unstamped_ok: let zero stamps through
+    """
+
+    def __init__(self, unstamped_ok=False):
+        self.unstamped_ok = unstamped_ok
+        self.last = None
+        self.ignored = 0
+
+    def check(self, t):
+        """Return True when a message stamped ``t`` is in order; remember nothing.
+
+        :param t: header stamp, s
+        """
+        if self.unstamped_ok and t == 0.0:
+            return True
+        if self.last is not None and t < self.last:
+            self.ignored += 1
+            return False
+        return True
+
+    def commit(self, t):
+        """Remember ``t`` as the last accepted stamp (after the message itself was accepted).
+
+        :param t: header stamp, s
+        """
+        if not (self.unstamped_ok and t == 0.0):
+            self.last = t
+
+    def accept(self, t):
+        """Return True when a message stamped ``t`` is in order, and remember its stamp.
+
+        :param t: header stamp, s
+        """
+        if not self.check(t):
+            return False
+        self.commit(t)
+        return True
+
+    def reset(self):
+        """Forget the last accepted stamp (the ignored count is kept)."""
+        self.last = None
+
+
+# --------------------------------------------------------------------------------------------
+# Goals.
+
+@dataclass
+class Reach:
+    """Outcome of :func:`reach_check`.
+
+    :param reachable: the position is inside the arm's (or the mobile robot's) workspace
+    :param target: where the planner should go: the goal itself, or the closest reachable point
+    :param shortfall: distance from ``target`` to the goal, m (0 when reachable)
+    :param reason: why it is unreachable (None when reachable)
+    """
+
+    reachable: bool
+    target: np.ndarray
+    shortfall: float
+    reason: str = None
+
+
+def reach_check(position, mobile=False, arm_mount=(0.0, 0.0, 0.34), reach=PANDA_REACH_M,
+                margin=REACH_MARGIN_M, floor=MIN_HAND_Z_M):
+    """Check a goal position against the workspace; return the point to plan for.
+
+    A fixed arm reaches a ball of radius ``reach`` around its shoulder, above ``floor``. A
+    mobile robot can drive anywhere, so only the height band counts: from ``floor`` up to the
+    shoulder height plus ``reach``. An unreachable goal maps to the closest point of the
+    workspace shrunk by ``margin`` ("go as close as it can").
+
+    :param position: ``(3,)`` goal position in the world, m
+    :param mobile: the arm sits on the holonomic base
+    :param arm_mount: ``panda_link0`` in the base frame (mobile only), m
+    :param reach: largest shoulder-to-hand distance, m
+    :param margin: how far inside the boundary an unreachable goal is moved, m
+    :param floor: lowest hand height, m (the fingers touch the ground plane there)
+    :returns: :class:`Reach`
+    """
+    p = np.asarray(position, dtype=float).reshape(3)
+    if mobile:
+        lo, hi = floor, float(arm_mount[2]) + SHOULDER_HEIGHT_M + reach
+        if lo <= p[2] <= hi:
+            return Reach(True, p.copy(), 0.0)
+        target = p.copy()
+        target[2] = min(max(p[2], lo + margin), hi - margin)
+        where = (f'below {lo:.2f} m (the fingers would touch the floor)' if p[2] < lo
+                 else f'above the arm\'s reach ({hi:.3f} m)')
+        return Reach(False, target, float(abs(p[2] - target[2])),
+                     f'height {p[2]:.3f} m is {where}')
+    shoulder = np.array([0.0, 0.0, SHOULDER_HEIGHT_M])
+    d = float(np.linalg.norm(p - shoulder))
+    if d <= reach and p[2] >= floor:
+        return Reach(True, p.copy(), 0.0)
+    r = reach - margin
+    target = p.copy()
+    # Closest point of {|x - shoulder| <= r, z >= floor + margin}: lift onto the floor plane
+    # first, then pull in along the ray from the shoulder (within the plane when lifted).
+    z_min = floor + margin
+    if target[2] < z_min:
+        target[2] = z_min
+        horiz = target[:2]
+        h = float(np.linalg.norm(horiz))
+        h_max = math.sqrt(max(r * r - (z_min - shoulder[2]) ** 2, 0.0))
+        if h > h_max:
+            target[:2] = horiz * (h_max / h)
+    else:
+        v = target - shoulder
+        n = float(np.linalg.norm(v))
+        if n > r:
+            target = shoulder + v * (r / n)
+    why = []
+    if d > reach:
+        why.append(f'{d:.3f} m from the shoulder, beyond the arm\'s reach of {reach:.3f} m')
+    if p[2] < floor:
+        why.append(f'height {p[2]:.3f} m is below {floor:.2f} m (the fingers would touch the '
+                   'floor)')
+    return Reach(False, target, float(np.linalg.norm(p - target)), '; '.join(why))
+
+
+# --------------------------------------------------------------------------------------------
+# Clocks.
+
+class ClockMonitor:
+    """Tracks how long (wall time) the node's sim clock has not moved, and backward jumps.
+
+    :param stall_after: wall seconds without progress counted as stalled
+    """
+
+    def __init__(self, stall_after=1.0):
+        self.stall_after = stall_after
+        self.last_sim = None
+        self.last_wall = None
+        self.jumps_back = 0
+
+    def update(self, sim_now, wall_now):
+        """Feed the current sim and wall times; return the backward jump in s (0 if none).
+
+        :param sim_now: node clock, s
+        :param wall_now: monotonic wall time, s
+        """
+        back = 0.0
+        if self.last_sim is None or sim_now != self.last_sim:
+            if self.last_sim is not None and sim_now < self.last_sim:
+                back = self.last_sim - sim_now
+                self.jumps_back += 1
+            self.last_sim = sim_now
+            self.last_wall = wall_now
+        return back
+
+    def stalled_for(self, wall_now):
+        """Return the wall seconds since the sim clock last moved (0 before any reading).
+
+        :param wall_now: monotonic wall time, s
+        """
+        return 0.0 if self.last_wall is None else wall_now - self.last_wall
+
+    def stalled(self, wall_now):
+        """Return True when the clock has not moved for ``stall_after`` wall seconds.
+
+        :param wall_now: monotonic wall time, s
+        """
+        return self.stalled_for(wall_now) > self.stall_after
+
+
+class LogThrottle:
+    """Rate-limits log lines per key (rclpy's throttle is per call site, not per topic).
+
+    :param period: s between two lines of the same key
+    """
+
+    def __init__(self, period=1.0):
+        self.period = period
+        self.last = {}
+        self.suppressed = {}
+
+    def ready(self, key, now):
+        """Return True when a line for ``key`` may be logged at wall time ``now``.
+
+        :param key: e.g. the topic name
+        :param now: monotonic wall time, s
+        """
+        t = self.last.get(key)
+        if t is not None and now - t < self.period:
+            self.suppressed[key] = self.suppressed.get(key, 0) + 1
+            return False
+        self.last[key] = now
+        return True
+
+    def take_suppressed(self, key):
+        """Return and clear how many lines of ``key`` were held back since the last one.
+
+        :param key: the key
+        """
+        return self.suppressed.pop(key, 0)
+
+
+def reason_key(text):
+    """Return a throttle key for an error text: its words without numbers or value lists.
+
+    ``expected 7 torques, got 6`` and ``expected 7 torques, got 8`` share a key; a NaN
+    command does not share it with a short one, so each kind of fault gets its own log line.
+
+    :param text: the reason
+    """
+    return re.sub(r'\d+(\.\d*)?', '#', re.split(r'[\[(]', text, maxsplit=1)[0]).strip()
+
+
+def level_max(*levels):
+    """Return the most severe of ``ok``, ``warn``, ``error`` (diagnostics levels).
+
+    :param levels: level names
+    """
+    order = ('ok', 'warn', 'error')
+    return max(levels, key=order.index)
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters.
+
+def unknown_parameters(given, declared, prefixes=FOREIGN_PARAMETER_PREFIXES):
+    """Return ``[(name, suggestion or None)]`` for given parameter names nobody declared.
+
+    :param given: names from the command line and params files
+    :param declared: names the node declared
+    :param prefixes: name prefixes owned by rclpy or the RMW, never reported
+    """
+    declared = list(declared)
+    out = []
+    for name in sorted(given):
+        if name in declared or name.startswith(prefixes):
+            continue
+        close = difflib.get_close_matches(name, declared, n=1)
+        out.append((name, close[0] if close else None))
+    return out
+
+
+def describe_unknown(unknown, node_name):
+    """Format :func:`unknown_parameters` output as one error line.
+
+    :param unknown: ``[(name, suggestion)]``
+    :param node_name: the node, for the message
+    """
+    parts = []
+    for name, hint in unknown:
+        parts.append(f'"{name}"' + (f' (did you mean "{hint}"?)' if hint else ''))
+    return f'unknown parameter(s) for {node_name}: ' + ', '.join(parts)
+
+
+_RANGE = re.compile(r'Parameter (\S+) out of range Min: (\S+), Max: (\S+), value: (.*)$')
+
+
+def parameter_error(name, exc):
+    """Turn an rclpy parameter exception into one clear line that names the key.
+
+    rclpy's messages repeat the value and the name (``Invalid parameter value (50.0) for
+    parameter. Reason: Parameter x out of range ...: x``); this keeps the reason only.
+
+    :param name: parameter name
+    :param exc: the exception raised by ``declare_parameter``
+    """
+    text = str(exc)
+    suffix = f': {name}'
+    if text.endswith(suffix):
+        text = text[:-len(suffix)]
+    if 'Reason: ' in text:
+        text = text.split('Reason: ', 1)[1]
+    m = _RANGE.match(text)
+    if m:
+        text = f'out of range [{m.group(2)}, {m.group(3)}] (got {m.group(4)})'
+    # Our own on-set callback already names the key ('set: parameter "x": ...').
+    m = re.match(r'^set: parameter "[^"]+": (.*)$', text)
+    if m:
+        text = m.group(1)
+    return f'parameter "{name}": {text}'
