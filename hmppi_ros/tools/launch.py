@@ -94,11 +94,19 @@ class Stack:
         for rule in self.overrides.get(name, []):
             cmd += ['-p', rule]
         restart = name in self.procs
+        env = self.env
+        if restart:
+            # Fast DDS's shared-memory transport can leave the surviving writers unable to
+            # deliver to a participant that replaced a killed one (matched, but no data:
+            # eProsima/Fast-DDS#5053, seen here about one restart in five); UDP always works.
+            env = dict(env)
+            env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
         log = open(self.log_dir / f'{name}.log', 'ab')
         if restart:
-            log.write(f'--- restarted at {time.time():.6f} ---\n'.encode())
+            log.write(f'--- restarted at {time.time():.6f} (transports '
+                      f'{env["FASTDDS_BUILTIN_TRANSPORTS"]}) ---\n'.encode())
             log.flush()
-        self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=log,
+        self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
                                             stderr=subprocess.STDOUT, start_new_session=True)
         self.exit_codes.pop(name, None)
         log.close()
