@@ -132,6 +132,41 @@ def try_sched_fifo(priority=50):
     return True, f'running with SCHED_FIFO priority {priority}'
 
 
+class OrderedInputs:
+    """Mixin for nodes: drop messages older than the last accepted one, warn at most 1/s.
+
+    The node sets ``self.gates`` (topic -> :class:`~hmppi_ros.validation.StampGate`) and
+    ``self.throttle`` (:class:`~hmppi_ros.validation.LogThrottle`) before subscribing.
+    """
+
+    def _in_order(self, topic, msg):
+        """Return True when ``msg``'s stamp is not older than the topic's last accepted one.
+
+        :param topic: gate name
+        :param msg: a message with a header
+        """
+        from . import msgs
+        gate = self.gates[topic]
+        t = msgs.to_sec(msg.header.stamp)
+        if gate.accept(t):
+            return True
+        self._warn_throttled(f'ignored {topic} stamped {t:.3f} s: older than the last '
+                             f'accepted ({gate.last:.3f} s)', key=topic)
+        return False
+
+    def _warn_throttled(self, text, key=None):
+        """Log ``text`` at most once a second per kind of fault.
+
+        :param text: the warning
+        :param key: throttle key (default :func:`~hmppi_ros.validation.reason_key` of text)
+        """
+        from . import validation
+        key = key or validation.reason_key(text)
+        if self.throttle.ready(key, time.monotonic()):
+            more = self.throttle.take_suppressed(key)
+            self.get_logger().warn(text + (f' ({more} more since the last note)' if more else ''))
+
+
 class Window:
     """Counts events and samples values between two diagnostics publications.
 

@@ -54,7 +54,7 @@ def hold_reference(t, q, base=None):
                      base_vel=None if base is None else np.zeros((1, 3)))
 
 
-class ControllerNode(Node):
+class ControllerNode(bn.OrderedInputs, Node):
     """Energy-MPPI + computed torque on a sim-time timer."""
 
     def __init__(self):
@@ -122,31 +122,6 @@ class ControllerNode(Node):
 
     # ----------------------------------------------------------------------------------------
     # Inputs.
-
-    def _in_order(self, topic, msg):
-        """Return True when ``msg``'s stamp is not older than the topic's last accepted one.
-
-        :param topic: gate name
-        :param msg: a message with a header
-        """
-        gate = self.gates[topic]
-        t = msgs.to_sec(msg.header.stamp)
-        if gate.accept(t):
-            return True
-        self._warn_throttled(f'ignored {topic} stamped {t:.3f} s: older than the last '
-                             f'accepted ({gate.last:.3f} s)', key=topic)
-        return False
-
-    def _warn_throttled(self, text, key=None):
-        """Log ``text`` at most once a second per kind of fault.
-
-        :param text: the warning
-        :param key: throttle key (default :func:`~hmppi_ros.validation.reason_key` of text)
-        """
-        key = key or validation.reason_key(text)
-        if self.throttle.ready(key, time.monotonic()):
-            more = self.throttle.take_suppressed(key)
-            self.get_logger().warn(text + (f' ({more} more since the last note)' if more else ''))
 
     def on_joint_states(self, msg):
         """Keep the newest joint state and when it arrived (for the latency figure)."""

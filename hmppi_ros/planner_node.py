@@ -102,7 +102,7 @@ class GoalTracker:
         return self.reached
 
 
-class PlannerNode(Node):
+class PlannerNode(bn.OrderedInputs, Node):
     """STORM planner loop on sim time, goal input, reference (or torque) output, diagnostics."""
 
     def __init__(self):
@@ -173,23 +173,6 @@ class PlannerNode(Node):
 
     # ----------------------------------------------------------------------------------------
     # Inputs.
-
-    def _in_order(self, topic, msg):
-        """Return True when ``msg``'s stamp is not older than the topic's last accepted one.
-
-        :param topic: gate name
-        :param msg: a message with a header
-        """
-        gate = self.gates[topic]
-        t = msgs.to_sec(msg.header.stamp)
-        if gate.accept(t):
-            return True
-        if self.throttle.ready(topic, time.monotonic()):
-            more = self.throttle.take_suppressed(topic)
-            self.get_logger().warn(f'ignored {topic} stamped {t:.3f} s: older than the last '
-                                   f'accepted ({gate.last:.3f} s)'
-                                   + (f' ({more} more since the last note)' if more else ''))
-        return False
 
     def on_joint_states(self, msg):
         """Keep the newest joint state (converted only when a cycle uses it)."""
