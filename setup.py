@@ -12,6 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/robots', glob('config/robots/*.yaml')),
         ('share/' + package_name + '/urdf', glob('urdf/*')),
     ],
     install_requires=['setuptools'],
@@ -23,9 +24,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'hmppi_sim = hmppi_ros.sim_node:main',
-            'hmppi_planner = hmppi_ros.planner_node:main',
-            'hmppi_controller = hmppi_ros.controller_node:main',
+            'hmppi_sim = hmppi_ros.ros.sim_node:main',
+            'hmppi_planner = hmppi_ros.ros.planner_node:main',
+            'hmppi_controller = hmppi_ros.ros.controller_node:main',
             'hmppi = hmppi_ros.tools.cli:main',
         ],
     },

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
 
-from hmppi_ros import msgs
+from hmppi_ros.ros import msgs
 from hmppi_ros.core.types import Reference
 
 

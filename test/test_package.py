@@ -22,20 +22,72 @@ def imports_of(path):
     return names
 
 
-@pytest.mark.parametrize('layer, forbidden', [
-    ('core', {'rclpy', 'pybullet'}),
-    ('sim', {'rclpy'}),
-])
-def test_layers_import_downward_only(layer, forbidden):
-    files = sorted((ROOT / 'hmppi_ros' / layer).glob('*.py'))
+# Layers, lowest first: a module may import its own layer and the layers before it, never one
+# after it (DESIGN §2). `stack` (process launcher, domains) sits below both `tools` and
+# `experiments` so neither has to import the other for it.
+LAYERS = ['core', 'sim', 'ros', 'stack', 'experiments', 'tools']
+FORBIDDEN_THIRD_PARTY = {'core': {'rclpy', 'pybullet'}, 'sim': {'rclpy'}}
+
+
+def package_imports(path):
+    """Return the hmppi_ros layers a module imports (absolute or relative, any depth)."""
+    rel = path.relative_to(ROOT / 'hmppi_ros').parts
+    here = list(rel[:-1])
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = here[:len(here) - node.level + 1] if node.level > 1 else list(here)
+                mod = base + (node.module.split('.') if node.module else [])
+                if not mod:      # `from .. import x` at the package root: x is the layer
+                    mod = [a.name for a in node.names]
+                    found.update(mod)
+                    continue
+            elif node.module and node.module.startswith('hmppi_ros.'):
+                mod = node.module.split('.')[1:]
+            else:
+                continue
+            if mod:
+                found.add(mod[0])
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith('hmppi_ros.'):
+                    found.add(a.name.split('.')[1])
+    return found
+
+
+def layer_files():
+    return sorted((ROOT / 'hmppi_ros').rglob('*.py'))
+
+
+def test_every_module_sits_in_a_layer():
+    stray = [str(f.relative_to(ROOT)) for f in layer_files()
+             if f.parent != ROOT / 'hmppi_ros'
+             and f.relative_to(ROOT / 'hmppi_ros').parts[0] not in LAYERS]
+    assert not stray, f'modules outside the layers {LAYERS}: {stray}'
+
+
+@pytest.mark.parametrize('layer', LAYERS)
+def test_layers_import_downward_only(layer):
+    files = sorted((ROOT / 'hmppi_ros' / layer).rglob('*.py'))
     assert files
+    allowed = set(LAYERS[:LAYERS.index(layer) + 1])
+    forbidden = FORBIDDEN_THIRD_PARTY.get(layer, set())
     for f in files:
         bad = imports_of(f) & forbidden
         assert not bad, f'{f.relative_to(ROOT)} imports {bad}'
-    if layer == 'core':
-        for f in files:
-            text = f.read_text()
-            assert 'hmppi_ros.sim' not in text and 'from ..sim' not in text, f
+        up = package_imports(f) - allowed
+        assert not up, f'{f.relative_to(ROOT)} imports the higher layer(s) {sorted(up)}'
+
+
+def test_import_check_catches_an_upward_import(tmp_path):
+    """The checker itself: a relative import of a higher layer is reported."""
+    probe = ROOT / 'hmppi_ros' / 'core' / '_probe_upward.py'
+    try:
+        probe.write_text('from ..ros import msgs\nfrom ..experiments.lockstep import x\n')
+        assert package_imports(probe) == {'ros', 'experiments'}
+    finally:
+        probe.unlink()
 
 
 def test_colcon_build_installs_package(tmp_path):

@@ -13,7 +13,7 @@ import pytest
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
-from hmppi_ros import validation as v
+from hmppi_ros.ros import validation as v
 from hmppi_ros.tools import faults, soak
 
 
@@ -190,7 +190,7 @@ def _moving_world():
 
 
 def test_sim_hold_brakes_then_holds_still():
-    from hmppi_ros.sim_node import HOLD_BRAKE_RATE, hold_torque
+    from hmppi_ros.ros.sim_node import HOLD_BRAKE_RATE, hold_torque
     w = _moving_world()
     try:
         p0 = np.array(w.ee_pose()[0])
@@ -212,7 +212,7 @@ def test_sim_hold_brakes_then_holds_still():
 
 def test_plain_damping_hold_coasts_further():
     # Why the brake exists: with the configured joint damping alone the arm coasts on.
-    from hmppi_ros.sim_node import hold_torque
+    from hmppi_ros.ros.sim_node import hold_torque
     far = []
     for brake in (0.0, 10.0):
         w = _moving_world()

@@ -15,11 +15,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from hmppi_ros import base_node as bn
-from hmppi_ros import msgs
-from hmppi_ros import ros_params
+from hmppi_ros.ros import base_node as bn
+from hmppi_ros.ros import msgs
+from hmppi_ros.ros import ros_params
 from hmppi_ros.core import config as c
-from hmppi_ros.tools.domain import DomainLease
+from hmppi_ros.stack.domain import DomainLease
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ import pytest
 
 from hmppi_ros.core.config import config_path, load_config
 from hmppi_ros.tools import faults
-from hmppi_ros.tools.launch import Observer, Stack
+from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
 DEFAULT_GOAL = load_config(config_path('fixed'), 'hmppi_planner').goal_position

@@ -14,8 +14,8 @@ from std_srvs.srv import Trigger
 
 from hmppi_ros.core.config import config_path
 from hmppi_ros.tools import faults
-from hmppi_ros.tools.domain import DomainLease
-from hmppi_ros.tools.launch import Observer, ros_env, Stack
+from hmppi_ros.stack.domain import DomainLease
+from hmppi_ros.stack.launch import Observer, ros_env, Stack
 
 pytestmark = pytest.mark.ros
 

@@ -18,9 +18,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from hmppi_ros import msgs
+from hmppi_ros.ros import msgs
 from hmppi_ros.core.config import config_path
-from hmppi_ros.tools.launch import Observer, Stack
+from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
 

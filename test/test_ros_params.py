@@ -12,11 +12,11 @@ from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
-from hmppi_ros import ros_params
-from hmppi_ros.controller_node import hold_reference
+from hmppi_ros.ros import ros_params
+from hmppi_ros.ros.controller_node import hold_reference
 from hmppi_ros.core import config as c
-from hmppi_ros.planner_node import GoalTracker
-from hmppi_ros.tools.domain import DomainLease
+from hmppi_ros.ros.planner_node import GoalTracker
+from hmppi_ros.stack.domain import DomainLease
 
 SIM_LIVE = ('command_timeout', 'max_push_force', 'push.force', 'push.duration', 'push.link')
 

@@ -18,9 +18,9 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
-from hmppi_ros import msgs
+from hmppi_ros.ros import msgs
 from hmppi_ros.core.config import config_path
-from hmppi_ros.tools.launch import Observer, Stack
+from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[1]

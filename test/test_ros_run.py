@@ -19,9 +19,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from hmppi_ros import msgs
-from hmppi_ros.tools.domain import DomainLease
-from hmppi_ros.tools.launch import Observer, ros_env, shm_clean
+from hmppi_ros.ros import msgs
+from hmppi_ros.stack.domain import DomainLease
+from hmppi_ros.stack.launch import Observer, ros_env, shm_clean
 
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[1]

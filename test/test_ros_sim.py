@@ -19,10 +19,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from hmppi_ros import base_node as bn
-from hmppi_ros import msgs
+from hmppi_ros.ros import base_node as bn
+from hmppi_ros.ros import msgs
 from hmppi_ros.core.config import config_path, READY_Q
-from hmppi_ros.tools.launch import Observer, Stack
+from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
 

@@ -1,7 +1,7 @@
 """Run experiment trials over the real three-node ROS 2 stack (``hmppi experiment ... --ros``).
 
 Each trial starts ``hmppi_sim``, ``hmppi_planner`` and (hierarchical) ``hmppi_controller`` as
-subprocesses in a private ROS domain (:mod:`hmppi_ros.tools.launch`, as ``scripts/run.sh``
+subprocesses in a private ROS domain (:mod:`hmppi_ros.stack.launch`, as ``scripts/run.sh``
 does), with the same parameter file as the lock-step runner. The planner's default goal is set
 to the start hand pose so the arm holds still while the stack comes up; once the nodes publish,
 the trial's goal is sent on ``goal_pose`` and its arrival (sim time) starts the trial clock.
@@ -140,7 +140,7 @@ class RosRunner:
         :param on_tick: ignored
         :returns: :class:`TrialRecord`
         """
-        from ..tools.launch import Stack
+        from ..stack.launch import Stack
         timeout = float(goal.timeout if goal.timeout is not None else timeout)
         nodes = ('sim', 'planner') + (('controller',) if self.mode == 'hierarchical' else ())
         wall0 = time.perf_counter()
@@ -178,7 +178,7 @@ class _Trial:
 
     # ------------------------------------------------------------------ callbacks
     def on_clock(self, msg):
-        from .. import msgs
+        from ..ros import msgs
         self.now = msgs.to_sec(msg.clock)
         self.clock_msgs += 1
 
@@ -189,7 +189,7 @@ class _Trial:
         self.odom = msg
 
     def on_ref(self, msg):
-        from .. import msgs
+        from ..ros import msgs
         try:
             self.ref = msgs.trajectory_to_reference(msg)
             self.references += 1
@@ -200,11 +200,11 @@ class _Trial:
         self.commands.append((self.now, time.perf_counter()))
 
     def on_diag(self, msg):
-        from .. import msgs
+        from ..ros import msgs
         self.diags.append((self.now, msgs.diagnostics_dict(msg)))
 
     def on_pose(self, msg):
-        from .. import msgs
+        from ..ros import msgs
         if self.js is None:
             return
         t = msgs.to_sec(msg.header.stamp)
@@ -230,9 +230,9 @@ class _Trial:
         from trajectory_msgs.msg import JointTrajectory
         from diagnostic_msgs.msg import DiagnosticArray
 
-        from .. import base_node as bn
-        from .. import msgs
-        from ..tools.launch import Observer
+        from ..ros import base_node as bn
+        from ..ros import msgs
+        from ..stack.launch import Observer
         obs = Observer(self.stack.domain_id, 'hmppi_experiment')
         node = obs.node
         try:

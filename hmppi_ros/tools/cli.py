@@ -82,7 +82,7 @@ def rpy_quat(rpy):
 
     :param rpy: three angles
     """
-    from ..msgs import rpy_to_quat
+    from ..ros.msgs import rpy_to_quat
     return rpy_to_quat(*rpy)
 
 
@@ -98,7 +98,7 @@ class Session:
     def __init__(self, name='hmppi_cli'):
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        from .. import base_node as bn
+        from ..ros import base_node as bn
         self.rclpy = rclpy
         self.bn = bn
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -271,8 +271,8 @@ def cmd_echo(args):
 def cmd_goal(args):
     """Publish one goal pose (world frame) on goal_pose."""
     from geometry_msgs.msg import PoseStamped
-    from .. import base_node as bn
-    from .. import msgs
+    from ..ros import base_node as bn
+    from ..ros import msgs
     quat = rpy_quat(args.rpy)
     s = Session()
     try:
@@ -386,8 +386,8 @@ def status_line(diag):
 def cmd_status(args):
     """Print a live status line from /diagnostics; optionally wait for goal_reached."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from .. import base_node as bn
-    from .. import msgs
+    from ..ros import base_node as bn
+    from ..ros import msgs
     s = Session()
     tty = sys.stdout.isatty()
     try:
@@ -449,7 +449,7 @@ def cmd_status(args):
 
 def cmd_domain(args):
     """Print a ROS_DOMAIN_ID with no participant on this host."""
-    from .domain import pick_domain
+    from ..stack.domain import pick_domain
     try:
         print(pick_domain(args.lo, args.hi, exclude=args.exclude))
     except RuntimeError as exc:

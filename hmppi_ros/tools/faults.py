@@ -32,7 +32,7 @@ def log_events(stack, name, text, after=0.0):
     ROS log lines carry the system time (``time.time()``) of the call, so they time events
     inside a node to the microsecond without any extra topic.
 
-    :param stack: :class:`~hmppi_ros.tools.launch.Stack`
+    :param stack: :class:`~hmppi_ros.stack.launch.Stack`
     :param name: node key
     :param text: substring to look for
     :param after: only lines stamped after this wall time
@@ -52,8 +52,8 @@ def log_events(stack, name, text, after=0.0):
 class Probe:
     """An observer's recordings: ``ee_pose`` (stamp, position) and ``/diagnostics`` by node.
 
-    :param stack: the running :class:`~hmppi_ros.tools.launch.Stack`
-    :param obs: an :class:`~hmppi_ros.tools.launch.Observer` in the stack's domain
+    :param stack: the running :class:`~hmppi_ros.stack.launch.Stack`
+    :param obs: an :class:`~hmppi_ros.stack.launch.Observer` in the stack's domain
     :param keep: diagnostics reports kept per node (the oldest go first)
     """
 
@@ -62,7 +62,7 @@ class Probe:
         from geometry_msgs.msg import PoseStamped
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from .. import base_node as bn
+        from ..ros import base_node as bn
         self.stack, self.obs, self.node = stack, obs, obs.node
         self.keep = keep
         self.poses = []        # (sim t, position (3,))
@@ -75,14 +75,14 @@ class Probe:
         self.goal_pub = self.node.create_publisher(PoseStamped, 'goal_pose', bn.QOS_RELIABLE)
 
     def _on_pose(self, msg):
-        from .. import msgs
+        from ..ros import msgs
         pos = msgs.pose_arrays(msg)[0]
         self.poses.append((msgs.to_sec(msg.header.stamp), pos))
         if len(self.poses) > 60000:
             del self.poses[:10000]
 
     def _on_diag(self, msg):
-        from .. import msgs
+        from ..ros import msgs
         now = time.time()
         for name, values in msgs.diagnostics_dict(msg).items():
             box = self.diags.setdefault(name, [])
@@ -181,7 +181,7 @@ class Probe:
         :param frame: ``frame_id``
         :returns: the stamp used, s
         """
-        from .. import msgs
+        from ..ros import msgs
         t = (self.sim_now() or 0.0) if stamp is None else stamp
         msg = msgs.pose_stamped(msgs.to_stamp(t), [0.0] * 3, [0.0] * 4, frame_id=frame)
         p, q = msg.pose.position, msg.pose.orientation
@@ -417,7 +417,7 @@ def bad_startups(env, params_file, timeout=60.0, full=True):
     :returns: ``[{input, produced, ok}]``: ok when the process exited 2 with one ``[error]``
         line naming the key and no traceback
     """
-    from .launch import NODES
+    from ..stack.launch import NODES
     procs = []
     for what, node, args in startup_cases(full):
         cmd = [sys.executable, '-m', NODES[node], '--ros-args', '--params-file',
@@ -450,7 +450,7 @@ def _reference_msg(stamp, n=3):
     """
     from ..core.config import READY_Q
     from ..core.types import Reference
-    from .. import msgs
+    from ..ros import msgs
     times = stamp + 0.1 * np.arange(n)
     q = np.tile(READY_Q, (n, 1))
     z = np.zeros_like(q)
@@ -476,8 +476,8 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
-    from .. import base_node as bn
-    from .. import msgs
+    from ..ros import base_node as bn
+    from ..ros import msgs
     stack, node = probe.stack, probe.node
     rows = []
 
@@ -717,8 +717,8 @@ def clip_commands(probe, pub=None):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from .. import base_node as bn
-    from .. import msgs
+    from ..ros import base_node as bn
+    from ..ros import msgs
     from ..core.config import TAU_MAX
     node = probe.node
     pub = pub or node.create_publisher(Float64MultiArray, 'effort_controller/commands',
@@ -767,7 +767,7 @@ def print_rows(rows, out=sys.stdout):
 def main(argv=None):
     """Entry point of ``hmppi faults``: run every scenario on a fresh stack, print figures."""
     from ..core.config import config_path
-    from .launch import Observer, Stack
+    from ..stack.launch import Observer, Stack
     p = argparse.ArgumentParser(prog='hmppi faults', description=(
         'Fault injection on a fresh three-node stack (fixed base): bad start-up parameters, '
         'bad input, the controller and the planner killed mid-motion, the simulator '

@@ -1,6 +1,6 @@
 """``hmppi soak``: run the three nodes for a long time under pushes and goal changes, measure.
 
-A fresh stack (:class:`~hmppi_ros.tools.launch.Stack`, own domain) runs for ``--minutes``
+A fresh stack (:class:`~hmppi_ros.stack.launch.Stack`, own domain) runs for ``--minutes``
 (wall time) while this tool sends a new goal every ``--goal-every`` seconds (starting at 0) and
 a push every ``--push-every`` seconds (offset by half a period, so pushes and goal changes never
 coincide), and samples every node's resident memory and CPU time from ``/proc``. It prints,
@@ -144,7 +144,7 @@ class Soak:
         """Run the soak; return the result dict (``passed`` says whether it passed)."""
         from ..core.config import config_path
         from .faults import Probe
-        from .launch import Observer, Stack
+        from ..stack.launch import Observer, Stack
         stack = Stack(config_path(self.robot), self.log_dir, domain_range=self.domain_range)
         stack.start()
         obs = Observer(stack.domain_id, 'hmppi_soak')

@@ -35,7 +35,7 @@ from trajectory_msgs.msg import JointTrajectory
 from . import base_node as bn
 from . import msgs
 from . import validation
-from .core.config import PlannerConfig
+from ..core.config import PlannerConfig
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
@@ -112,7 +112,7 @@ class PlannerNode(bn.OrderedInputs, Node):
                                                on_change=self.on_params)
         cfg = self.cfg
         bn.set_torch_threads(cfg.torch_threads)
-        from .core.storm import StormPlanner  # torch work starts here, after valid params
+        from ..core.storm import StormPlanner  # torch work starts here, after valid params
         self.planner = StormPlanner(cfg)
         self.mobile = cfg.robot == 'mobile'
         self.single = cfg.mode == 'single_level'
@@ -140,8 +140,8 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.set_goal(cfg.goal_position, cfg.goal_orientation, 'parameters', quiet=True)
 
         if self.single:
-            from .core.computed_torque import make_computed_torque
-            from .sim.dynamics import PyBulletDynamics
+            from ..core.computed_torque import make_computed_torque
+            from ..sim.dynamics import PyBulletDynamics
             self.torque = make_computed_torque(PyBulletDynamics(gravity=cfg.gravity), cfg,
                                                1.0 / cfg.rate)
             kp, kd = self.torque.kp, self.torque.kd

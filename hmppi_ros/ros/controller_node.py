@@ -34,8 +34,8 @@ from trajectory_msgs.msg import JointTrajectory
 from . import base_node as bn
 from . import msgs
 from . import validation
-from .core.config import ControllerConfig
-from .core.types import Reference
+from ..core.config import ControllerConfig
+from ..core.types import Reference
 from .ros_params import declare_config, default_sim_time
 
 LIVE = ('reference_timeout', 'state_timeout')
@@ -63,9 +63,9 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.cfg, self.params = declare_config(self, ControllerConfig, live=LIVE)
         cfg = self.cfg
         bn.set_torch_threads(cfg.torch_threads)
-        from .core.computed_torque import make_computed_torque
-        from .core.energy import EnergyController
-        from .sim.dynamics import PyBulletDynamics
+        from ..core.computed_torque import make_computed_torque
+        from ..core.energy import EnergyController
+        from ..sim.dynamics import PyBulletDynamics
         self.ctrl = EnergyController(cfg)
         self.mobile = cfg.robot == 'mobile'
         self.period = 1.0 / cfg.rate

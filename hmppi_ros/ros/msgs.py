@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .core.types import Reference, RobotState
+from ..core.types import Reference, RobotState
 
 ARM_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
 BASE_JOINTS = ['base_x', 'base_y', 'base_yaw']

@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from . import base_node as bn
 from . import msgs
 from . import validation
-from .core.config import SimConfig, TAU_MAX
+from ..core.config import SimConfig, TAU_MAX
 from .ros_params import declare_config
 
 # Catch-up policy after a late tick: at most this many steps back to back before serving
@@ -70,7 +70,7 @@ class SimNode(Node):
     def __init__(self):
         super().__init__('hmppi_sim')
         self.cfg, self.params = declare_config(self, SimConfig, live=LIVE)
-        from .sim.world import World  # pybullet loads here, after the parameters are valid
+        from ..sim.world import World  # pybullet loads here, after the parameters are valid
         self.world = World(self.cfg)
         self.mobile = self.cfg.robot == 'mobile'
         self.dt = 1.0 / self.cfg.physics_rate

@@ -16,7 +16,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 from . import validation
-from .core import config as cfgmod
+from ..core import config as cfgmod
 
 
 def descriptor(spec, read_only=False):

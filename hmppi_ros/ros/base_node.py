@@ -22,7 +22,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from .core.config import ConfigError
+from ..core.config import ConfigError
 
 # Readers of 1 kHz/200 Hz streams: newest sample only; also matches reliable writers.
 QOS_SENSOR = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,

@@ -16,8 +16,8 @@ import time
 
 from .domain import DomainLease
 
-NODES = {'sim': 'hmppi_ros.sim_node', 'planner': 'hmppi_ros.planner_node',
-         'controller': 'hmppi_ros.controller_node'}
+NODES = {'sim': 'hmppi_ros.ros.sim_node', 'planner': 'hmppi_ros.ros.planner_node',
+         'controller': 'hmppi_ros.ros.controller_node'}
 
 
 def ros_env(domain_id, base=None):
