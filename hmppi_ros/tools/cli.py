@@ -273,6 +273,7 @@ def cmd_goal(args):
     from geometry_msgs.msg import PoseStamped
     from ..ros import base_node as bn
     from ..ros import msgs
+    xyz = [args.x, args.y, args.z]
     quat = rpy_quat(args.rpy)
     s = Session()
     try:
@@ -281,12 +282,12 @@ def cmd_goal(args):
             print(f'no subscriber on {args.topic} within {args.timeout:g} s (is hmppi_planner '
                   f'running? {_domain_hint()})', file=sys.stderr)
             return EXIT_TIMEOUT
-        msg = msgs.pose_stamped(s.node.get_clock().now().to_msg(), args.xyz, quat,
+        msg = msgs.pose_stamped(s.node.get_clock().now().to_msg(), xyz, quat,
                                 frame_id=args.frame)
         pub.publish(msg)
         from rclpy.duration import Duration
         acked = pub.wait_for_all_acked(Duration(seconds=args.timeout))
-        print(f'goal sent: position {list(args.xyz)} m, orientation (xyzw) '
+        print(f'goal sent: position {xyz} m, orientation (xyzw) '
               f'{[round(float(v), 6) for v in quat]}, frame {args.frame}'
               + ('' if acked else ' (delivery not acknowledged)'))
         return EXIT_OK if acked else EXIT_FAIL
@@ -520,7 +521,11 @@ def build_parser():
     e.set_defaults(func=cmd_echo)
 
     g = sub.add_parser('goal', help='send an end-effector goal pose (world frame)')
-    g.add_argument('xyz', nargs=3, type=float, metavar=('X', 'Y', 'Z'), help='position, m')
+    # Three positionals, not one with nargs=3: argparse cannot format a tuple metavar of a
+    # positional in --help (ValueError: too many values to unpack, Python 3.11).
+    g.add_argument('x', type=float, metavar='X', help='position x, m')
+    g.add_argument('y', type=float, metavar='Y', help='position y, m')
+    g.add_argument('z', type=float, metavar='Z', help='position z, m')
     g.add_argument('--rpy', nargs=3, type=float, default=(math.pi, 0.0, 0.0),
                    metavar=('R', 'P', 'Y'),
                    help='orientation roll pitch yaw, rad (default pi 0 0: gripper down)')
@@ -535,7 +540,8 @@ def build_parser():
     u.add_argument('--torque', nargs=3, type=float, metavar=('TX', 'TY', 'TZ'),
                    help='torque in the world frame, N*m (default 0)')
     u.add_argument('--duration', type=float, help='s (default: the sim\'s push.duration)')
-    u.add_argument('--link', help='link name (default: the sim\'s push.link, panda_hand)')
+    u.add_argument('--link',
+                   help='link name (default: the sim\'s push.link, the robot\'s ee_link)')
     u.add_argument('--node', default='hmppi_sim', help='sim node name')
     u.add_argument('--timeout', type=float, default=10.0, help='wait for the sim, s')
     u.set_defaults(func=cmd_push)
