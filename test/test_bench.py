@@ -1,4 +1,8 @@
-"""``hmppi bench`` runs end to end and writes the documented JSON (no timing asserts)."""
+"""``hmppi bench`` runs end to end and writes the documented JSON (no timing asserts).
+
+Our own planner and controller must be measured; only the third-party peer may be skipped,
+with its reason in ``errors``.
+"""
 
 import json
 import math
@@ -16,21 +20,49 @@ def test_bench_json_structure(tmp_path, capsys):
     data = json.loads(out.read_text())
     for key in bench.KEYS:
         assert set(data[key]) == {'median', 'p90'}, key
-    # The controller is this package's own code: it must always be measured.
-    c = data['controller_step_ms']
-    assert math.isfinite(c['median']) and c['p90'] >= c['median'] > 0
-    for key in ('planner_step_ms', 'peer_pytorch_mppi_step_ms'):
-        name = 'planner' if key.startswith('planner') else 'peer'
-        if data[key]['median'] is None:
-            assert name in data.get('errors', {}), f'{key} missing without an error'
-        else:
-            assert data[key]['p90'] >= data[key]['median'] > 0
+    # The planner and the controller are this package's own code: both must be measured.
+    errors = data.get('errors', {})
+    assert 'planner' not in errors and 'controller' not in errors, errors
+    for key in ('planner_step_ms', 'controller_step_ms'):
+        c = data[key]
+        assert c['median'] is not None and math.isfinite(c['median']), key
+        assert c['p90'] >= c['median'] > 0, key
+    # The peer is a third-party package: it may be missing, but then it says why.
+    peer = data['peer_pytorch_mppi_step_ms']
+    if peer['median'] is None:
+        assert errors.get('peer'), 'peer not measured and no reason given'
+    else:
+        assert peer['p90'] >= peer['median'] > 0
     assert data['threads'] == 1
     assert data['K'] == {'planner': 1000, 'controller': 500, 'peer': 1000}
     assert data['H'] == {'planner': 20, 'controller': 2, 'peer': 20}
     assert data['repeats']['controller'] == 2 * bench.CONTROLLER_FACTOR
     assert data['torch_version'] and data['cpu']
     assert set(data['speedup']) == {'planner_vs_peer', 'controller_vs_planner'}
+
+
+def test_own_benchmark_failure_fails_the_command(monkeypatch, capsys):
+    def broken(repeats, warmup):
+        raise RuntimeError('planner exploded')
+
+    monkeypatch.setattr(bench, 'bench_planner', broken)
+    monkeypatch.setattr(bench, 'bench_peer', broken)
+    assert bench.main(['--repeats', '1', '--warmup', '0']) == 1
+    out = capsys.readouterr().out
+    assert 'planner: not measured (RuntimeError: planner exploded)' in out
+
+
+def test_missing_peer_is_reported_not_fatal(monkeypatch, tmp_path):
+    def missing(repeats, warmup):
+        raise ImportError('No module named pytorch_mppi')
+
+    monkeypatch.setattr(bench, 'bench_peer', missing)
+    out = tmp_path / 'b.json'
+    assert bench.main(['--repeats', '1', '--warmup', '0', '--json', str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data['errors'] == {'peer': 'ImportError: No module named pytorch_mppi'}
+    assert data['peer_pytorch_mppi_step_ms'] == {'median': None, 'p90': None}
+    assert data['planner_step_ms']['median'] > 0
 
 
 def test_bench_runs_as_module():
