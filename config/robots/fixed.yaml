@@ -20,6 +20,8 @@ ready_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]                   # rad
 # Nominal joint PD of eq. 1 (STORM's real-robot gains), scaled for stability at the rate.
 kp: [100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0]                       # N*m/rad
 kd: [20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0]                              # N*m*s/rad
+# Optional: weights of the joints in the equilibrium-posture cost (eq. 22); default all 1.
+posture_weights: [1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.5]
 shoulder_height: 0.333            # m, joint 2 above base_link: reach centre of the arm
 reach: 0.855                      # m, largest shoulder-to-hand distance
 # Collision spheres per link, centre in the link frame (m), radius (m): the obstacle cost.

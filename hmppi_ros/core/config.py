@@ -13,22 +13,16 @@ import typing
 
 import yaml
 
-READY_Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+from .description import config_dir, ConfigError, load_robot, robot_names
 
-# Franka spec limits (DESIGN §4); the URDF's <limit> values are wider.
-Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
-Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
-QD_MAX = [2.175] * 4 + [2.61] * 3
-TAU_MAX = [87.0] * 4 + [12.0] * 3
+__all__ = ['ConfigError', 'config_dir', 'config_path', 'ControllerConfig', 'from_params',
+           'load_all', 'load_config', 'PlannerConfig', 'robot_of', 'SimConfig', 'validate']
 
-ROBOTS = ('fixed', 'mobile')
 DEVICES = ('cpu', 'cuda', 'auto')
 DTYPES = ('float32', 'float64')
 PD_SPACES = ('acceleration', 'torque')
-
-
-class ConfigError(ValueError):
-    """A configuration value is unknown, of the wrong type or out of range."""
+# Node config files by robot name; any other name maps to config/<name>.yaml.
+_CONFIG_FILES = {'fixed': 'fixed_base.yaml', 'mobile': 'mobile_base.yaml'}
 
 
 def param(default, description, unit='', lo=None, hi=None, choices=None, length=None):
@@ -47,6 +41,49 @@ def param(default, description, unit='', lo=None, hi=None, choices=None, length=
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+def robot_param(source, description, unit='', lo=None, hi=None, per_joint=True, length=None,
+                kind=list):
+    """Declare a field whose default comes from the robot description (empty: from the robot).
+
+    The default is ``[]`` (``''`` for strings): :func:`complete` fills it from the config's
+    ``robot``. A list given explicitly must hold one value per arm joint (``per_joint``) or
+    ``length`` values; :func:`complete` checks it against the robot and names the key.
+
+    :param source: a :class:`~hmppi_ros.core.description.RobotDescription` attribute name
+        (``ready_q``, ``kp``, ...), a float (that value on every joint), or a callable
+        ``f(robot) -> value``
+    :param description: one line shown by ``ros2 param describe``
+    :param unit: physical unit
+    :param lo: inclusive lower bound of every element
+    :param hi: inclusive upper bound of every element
+    :param per_joint: one value per arm joint
+    :param length: fixed list length when not per joint
+    :param kind: ``list`` or ``str``
+    """
+    if callable(source):
+        fill, doc = source, 'the robot description'
+    elif isinstance(source, str):
+        def fill(robot):
+            v = getattr(robot, source)
+            return v if isinstance(v, str) else [float(x) for x in v]
+        doc = f'the robot description\'s {source}'
+    else:
+        value = float(source)
+
+        def fill(robot):
+            return [value] * robot.n_joints
+        doc = f'{value:g} on every joint'
+    meta = {'description': f'{description}; empty: {doc}', 'unit': unit, 'lo': lo, 'hi': hi,
+            'choices': None, 'length': length, 'robot': fill, 'per_joint': per_joint}
+    if kind is str:
+        return field(default='', metadata=meta)
+    return field(default_factory=list, metadata=meta)
+
+
+def _base_velocity(robot):
+    return [float(v) for v in robot.base.max_velocity] if robot.base is not None else [0.0] * 3
 
 
 def section(cls):
@@ -76,9 +113,8 @@ class EquilibriumCostConfig:
 
     enabled: bool = param(True, 'use this cost term')
     weight: float = param(0.3, 'eta', '1/rad', lo=0.0)
-    posture: list = param(READY_Q, 'theta_d, the equilibrium posture', 'rad', length=7)
-    joint_weights: list = param([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.5], 'per-joint weights',
-                                lo=0.0, length=7)
+    posture: list = robot_param('ready_q', 'theta_d, the equilibrium posture', 'rad')
+    joint_weights: list = robot_param('posture_weights', 'per-joint weights', lo=0.0)
 
 
 @dataclass
@@ -168,7 +204,7 @@ class TaskPoseCostConfig(PoseCostConfig):
 class PushConfig:
     """Parameters of the ``~/push`` service (Gazebo ApplyLinkWrench semantics)."""
 
-    link: str = param('panda_hand', 'link to push')
+    link: str = robot_param('ee_link', 'link to push', kind=str, per_joint=False)
     force: list = param([0.0, 0.0, -30.0], 'force in the world frame', 'N', length=3)
     torque: list = param([0.0, 0.0, 0.0], 'torque in the world frame', 'N*m', length=3)
     duration: float = param(0.2, 'push duration; < 0 continuous, 0 nothing', 's')
@@ -178,18 +214,19 @@ class PushConfig:
 class SimConfig:
     """The PyBullet world and the ``hmppi_sim`` node."""
 
-    robot: str = param('fixed', 'robot: fixed-base arm or arm on the holonomic base',
-                       choices=ROBOTS)
+    robot: str = param('fixed', 'robot description: a name in config/robots (fixed, mobile, '
+                       'iiwa, ...) or a path to a description YAML')
     physics_rate: float = param(1000.0, 'physics step rate', 'Hz', lo=100.0, hi=10000.0)
     gravity: float = param(9.81, 'gravity magnitude (the report used 0 for fixed base)', 'm/s^2',
                            lo=0.0, hi=30.0)
     joint_damping: float = param(0.0, 'PyBullet joint damping of the arm joints', lo=0.0)
     link_damping: float = param(0.0, 'PyBullet linear/angular link damping', lo=0.0, hi=1.0)
-    initial_q: list = param(READY_Q, 'initial arm joint positions', 'rad', length=7)
+    initial_q: list = robot_param('ready_q', 'initial arm joint positions', 'rad')
     initial_base: list = param([0.0, 0.0, 0.0], 'initial base pose x, y, yaw', 'm, m, rad',
                                length=3)
-    arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame; must '
-                            'match the planner and controller arm_mount', 'm', length=3)
+    arm_mount: list = robot_param('arm_mount', 'arm base (the description\'s base_link) in the '
+                                  'mobile base frame; must match the planner and controller '
+                                  'arm_mount', 'm', per_joint=False, length=3)
     gui: bool = param(False, 'open the PyBullet GUI (needs a display)')
     real_time: bool = param(True, 'pace stepping to the wall clock (node only)')
     sched_fifo: bool = param(True, 'try SCHED_FIFO real-time priority for the sim process')
@@ -201,12 +238,17 @@ class SimConfig:
     max_push_duration: float = param(5.0, 'longest accepted push', 's', lo=0.0)
     push: PushConfig = section(PushConfig)
 
+    def __post_init__(self):
+        """Fill the fields left empty from the robot description (:func:`complete`)."""
+        complete(self, type(self).__name__)
+
 
 @dataclass
 class PlannerConfig:
     """STORM-MPPI planner (eq. 18-27) and the ``hmppi_planner`` node."""
 
-    robot: str = param('fixed', 'robot model', choices=ROBOTS)
+    robot: str = param('fixed', 'robot description: a name in config/robots (fixed, mobile, '
+                       'iiwa, ...) or a path to a description YAML')
     mode: str = param('hierarchical', 'hierarchical: publish a reference; single_level: publish '
                       'torques itself (the report STORM baseline)',
                       choices=('hierarchical', 'single_level'))
@@ -224,8 +266,8 @@ class PlannerConfig:
     step_size_mean: float = param(0.9, 'alpha_mu of eq. 25', lo=0.0, hi=1.0)
     step_size_cov: float = param(0.3, 'alpha_sigma of eq. 26', lo=0.0, hi=1.0)
     update_cov: bool = param(False, 'blend the covariance (eq. 26); STORM keeps it fixed')
-    noise_std: list = param([0.6] * 7, 'initial std of the acceleration noise', 'rad/s^2',
-                            lo=0.0, length=7)
+    noise_std: list = robot_param(0.6, 'initial std of the acceleration noise', 'rad/s^2',
+                                  lo=0.0)
     min_std: float = param(0.05, 'floor of the adapted std', 'rad/s^2', lo=0.0)
     num_knots: int = param(5, 'spline knots per sampled sequence', lo=2, hi=50)
     num_zero_samples: int = param(10, 'zero-acceleration (coast) sequences always evaluated',
@@ -247,10 +289,10 @@ class PlannerConfig:
     max_acceleration: float = param(5.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
     base_noise_std: list = param([0.3, 0.3, 0.5], 'std of base velocity noise vx, vy, w',
                                  'm/s, m/s, rad/s', lo=0.0, length=3)
-    base_max_velocity: list = param([0.5, 0.5, 1.57], 'base limits vx, vy, w',
-                                    'm/s, m/s, rad/s', lo=0.0, length=3)
-    arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
-                            'm', length=3)
+    base_max_velocity: list = robot_param(_base_velocity, 'base limits vx, vy, w',
+                                          'm/s, m/s, rad/s', lo=0.0, per_joint=False, length=3)
+    arm_mount: list = robot_param('arm_mount', 'arm base (the description\'s base_link) in the '
+                                  'mobile base frame', 'm', per_joint=False, length=3)
     goal_position: list = param([0.5, 0.2, 0.4], 'default goal position (world)', 'm', length=3)
     goal_orientation: list = param([1.0, 0.0, 0.0, 0.0], 'default goal quaternion x y z w',
                                    length=4)
@@ -266,10 +308,8 @@ class PlannerConfig:
     stop: StopCostConfig = section(StopCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
     coordination: CoordinationConfig = section(CoordinationConfig)
-    kp: list = param([100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0],
-                     'single_level: PD stiffness of eq. 1', 'N*m/rad', lo=0.0, length=7)
-    kd: list = param([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0], 'single_level: PD damping of eq. 1',
-                     'N*m*s/rad', lo=0.0, length=7)
+    kp: list = robot_param('kp', 'single_level: PD stiffness of eq. 1', 'N*m/rad', lo=0.0)
+    kd: list = robot_param('kd', 'single_level: PD damping of eq. 1', 'N*m*s/rad', lo=0.0)
     pd_space: str = param('acceleration', 'single_level: PD part of eq. 1 (see the '
                           'controller)', choices=PD_SPACES)
     pd_bandwidth: float = param(20.0, 'single_level: acceleration-space PD bandwidth',
@@ -283,44 +323,46 @@ class PlannerConfig:
     seed: int = param(0, 'random seed', lo=0)
     torch_threads: int = param(1, 'torch intra-op threads', lo=1, hi=64)
 
+    def __post_init__(self):
+        """Fill the fields left empty from the robot description (:func:`complete`)."""
+        complete(self, type(self).__name__)
+
 
 @dataclass
 class ControllerConfig:
     """Energy-MPPI controller (eq. 28-31) and the ``hmppi_controller`` node."""
 
-    robot: str = param('fixed', 'robot model', choices=ROBOTS)
+    robot: str = param('fixed', 'robot description: a name in config/robots (fixed, mobile, '
+                       'iiwa, ...) or a path to a description YAML')
     rate: float = param(200.0, 'control rate', 'Hz', lo=1.0, hi=2000.0)
     num_samples: int = param(500, 'K, rollouts per step', lo=4, hi=100000)
     horizon: int = param(2, 'H, steps per rollout', lo=1, hi=50)
     dt: float = param(0.02, 'rollout step', 's', lo=1e-4, hi=1.0)
     temperature: float = param(0.2, 'lambda, softmax temperature', lo=1e-9)
-    noise_std: list = param([4.0] * 7, 'std of the acceleration noise', 'rad/s^2', lo=0.0,
-                            length=7)
+    noise_std: list = robot_param(4.0, 'std of the acceleration noise', 'rad/s^2', lo=0.0)
     step_size_mean: float = param(0.8, 'alpha_mu, blend of the new mean', lo=0.0, hi=1.0)
     max_acceleration: float = param(10.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
     base_noise_std: list = param([0.05, 0.05, 0.1], 'std of base velocity noise vx, vy, w '
                                  '(small: a jerky base shakes the arm, whose model has no base '
                                  'motion)', 'm/s, m/s, rad/s', lo=0.0, length=3)
-    base_max_velocity: list = param([0.5, 0.5, 1.57], 'base limits vx, vy, w',
-                                    'm/s, m/s, rad/s', lo=0.0, length=3)
+    base_max_velocity: list = robot_param(_base_velocity, 'base limits vx, vy, w',
+                                          'm/s, m/s, rad/s', lo=0.0, per_joint=False, length=3)
     base_max_acceleration: list = param([2.0, 2.0, 6.0], 'rate limit of the commanded base '
                                         'twist (ours: a twist that jumps every step re-steers '
                                         'the wheels and shakes the arm)',
                                         'm/s^2, m/s^2, rad/s^2', lo=0.0, length=3)
-    arm_mount: list = param([0.0, 0.0, 0.34], 'arm base (panda_link0) in the base frame',
-                            'm', length=3)
+    arm_mount: list = robot_param('arm_mount', 'arm base (the description\'s base_link) in the '
+                                  'mobile base frame', 'm', per_joint=False, length=3)
     costs: list = param(['energy', 'joint_limits', 'velocity'],
                         'cost terms to build, in order (task_pose needs the planner pose term)')
     energy: EnergyCostConfig = section(EnergyCostConfig)
     joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
     task_pose: TaskPoseCostConfig = section(TaskPoseCostConfig)
-    kp: list = param([100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0],
-                     'nominal PD stiffness of eq. 1 (scaled down for stability at rate)',
-                     'N*m/rad', lo=0.0, length=7)
-    kd: list = param([20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0],
-                     'nominal PD damping of eq. 1 (scaled down for stability at rate)',
-                     'N*m*s/rad', lo=0.0, length=7)
+    kp: list = robot_param('kp', 'nominal PD stiffness of eq. 1 (scaled down for stability at '
+                           'rate)', 'N*m/rad', lo=0.0)
+    kd: list = robot_param('kd', 'nominal PD damping of eq. 1 (scaled down for stability at '
+                           'rate)', 'N*m*s/rad', lo=0.0)
     pd_space: str = param('acceleration', 'PD part of eq. 1: acceleration (through M, '
                           'decoupled, stable in every posture) or torque (eq. 1 as printed)',
                           choices=PD_SPACES)
@@ -344,6 +386,10 @@ class ControllerConfig:
     dtype: str = param('float32', 'torch dtype', choices=DTYPES)
     seed: int = param(0, 'random seed', lo=0)
     torch_threads: int = param(1, 'torch intra-op threads', lo=1, hi=64)
+
+    def __post_init__(self):
+        """Fill the fields left empty from the robot description (:func:`complete`)."""
+        complete(self, type(self).__name__)
 
 
 NODE_CONFIGS = {
@@ -369,6 +415,13 @@ class ParamSpec:
     hi: typing.Any
     choices: typing.Any
     length: typing.Any
+    robot: typing.Any = None      # f(RobotDescription) -> default, for fields empty by default
+    per_joint: bool = False       # one value per arm joint of the robot
+
+    @property
+    def from_robot(self):
+        """True when an empty value means "from the robot description"."""
+        return self.robot is not None
 
     def describe(self):
         """Return the description with unit and range, as shown to ROS users."""
@@ -401,7 +454,8 @@ def param_specs(cls, prefix=''):
         default = f.default if f.default is not MISSING else f.default_factory()
         m = f.metadata
         specs.append(ParamSpec(name, kind, default, m.get('description', ''), m.get('unit', ''),
-                               m.get('lo'), m.get('hi'), m.get('choices'), m.get('length')))
+                               m.get('lo'), m.get('hi'), m.get('choices'), m.get('length'),
+                               m.get('robot'), bool(m.get('per_joint', False))))
     return specs
 
 
@@ -464,8 +518,10 @@ def check_value(spec, value, source='<params>'):
         if not isinstance(value, (list, tuple)):
             fail('expected a list')
         value = list(value)
-        if spec.length is not None and len(value) != spec.length:
-            fail(f'expected {spec.length} values')
+        if spec.length is not None and len(value) != spec.length and not (
+                spec.from_robot and not value):
+            fail(f'expected {spec.length} values' + (' (or none: from the robot)'
+                                                     if spec.from_robot else ''))
         if spec.default and isinstance(spec.default[0], str):
             if not all(isinstance(v, str) for v in value):
                 fail('expected a list of strings')
@@ -532,8 +588,10 @@ def validate(obj, source='<params>'):
 
     :param obj: config dataclass instance
     :param source: origin named in error messages
-    :raises ConfigError: on an inconsistent combination
+    :raises ConfigError: on an inconsistent combination, an unknown robot or a per-joint list
+        whose length is not the robot's joint count
     """
+    complete(obj, source)
     costs = getattr(obj, 'costs', None)
     if costs is not None:
         for name in costs:
@@ -548,6 +606,57 @@ def validate(obj, source='<params>'):
         if obj.time_grid == 'nonuniform' and obj.max_dt < obj.dt:
             raise ConfigError(f'{source}: parameter "max_dt": must be >= dt for a non-uniform '
                               'grid')
+
+
+def robot_of(obj, source='<params>'):
+    """The robot description a config names (``obj.robot``).
+
+    :param obj: a config with a ``robot`` field
+    :param source: origin named in error messages
+    :returns: :class:`~hmppi_ros.core.description.RobotDescription`
+    :raises ConfigError: naming the key, for an unknown robot or a bad description
+    """
+    try:
+        return load_robot(obj.robot)
+    except ConfigError as exc:
+        raise ConfigError(f'{source}: parameter "robot": {exc}') from None
+
+
+def complete(obj, source='<params>'):
+    """Fill the fields that are empty by default from the config's robot; check the lengths.
+
+    Every field declared with :func:`robot_param` that is empty (``[]``, ``''``) takes the
+    robot's value (``initial_q`` the ready pose, ``kp``/``kd`` the nominal gains, ...). A value
+    this function filled for one robot is refilled when ``robot`` has changed since (a config
+    built with the default robot and then pointed at another one). Idempotent.
+
+    :param obj: config dataclass instance with a ``robot`` field (others are left alone)
+    :param source: origin named in error messages
+    :returns: the :class:`~hmppi_ros.core.description.RobotDescription`, or None
+    :raises ConfigError: unknown robot, or a per-joint list of the wrong length
+    """
+    if not hasattr(obj, 'robot'):
+        return None
+    robot = robot_of(obj, source)
+    filled = obj.__dict__.setdefault('_filled_from_robot', {})
+    for spec in param_specs(type(obj)):
+        if not spec.from_robot:
+            continue
+        value = get_param(obj, spec.name)
+        stale = spec.name in filled and filled[spec.name][0] != robot.source and (
+            value == filled[spec.name][1])
+        if (isinstance(value, (list, tuple, str)) and len(value) == 0) or stale:
+            value = spec.robot(robot)
+            value = list(value) if isinstance(value, (list, tuple)) else value
+            set_param(obj, spec.name, value)
+            filled[spec.name] = (robot.source, list(value) if isinstance(value, list)
+                                 else value)
+        elif spec.per_joint and len(value) != robot.n_joints:
+            raise ConfigError(f'{source}: parameter "{spec.name}": expected {robot.n_joints} '
+                              f'values, one per joint of robot "{obj.robot}" '
+                              f'({", ".join(robot.joints)}), or none for the default '
+                              f'(got {value!r})')
+    return robot
 
 
 def read_yaml(path):
@@ -598,23 +707,35 @@ def load_all(path):
     return tuple(load_config(path, n) for n in ('hmppi_sim', 'hmppi_planner', 'hmppi_controller'))
 
 
-def config_dir():
-    """Return the directory holding the shipped ``config/*.yaml`` files."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        share = Path(get_package_share_directory('hmppi_ros')) / 'config'
-        if share.is_dir():
-            return share
-    except Exception:  # noqa: BLE001 - no ament index (plain checkout): use the source tree
-        pass
-    return Path(__file__).resolve().parents[2] / 'config'
-
-
 def config_path(name):
-    """Resolve ``fixed``/``mobile`` or a file path to a config file path.
+    """Resolve a robot's node config name or a file path to a config file path.
 
-    :param name: ``fixed``, ``mobile`` or a path to a YAML file
+    ``fixed`` and ``mobile`` are ``config/fixed_base.yaml`` and ``config/mobile_base.yaml``;
+    any other bare name ``N`` is ``config/N.yaml`` when that file exists or ``N`` names a robot
+    description (``iiwa``); anything else is taken as a path.
+
+    :param name: ``fixed``, ``mobile``, ``iiwa``, ... or a path to a YAML file
     """
-    if name in ROBOTS:
-        return config_dir() / f'{name}_base.yaml'
+    name = str(name)
+    if name in _CONFIG_FILES:
+        return config_dir() / _CONFIG_FILES[name]
+    if '/' not in name and not name.endswith(('.yaml', '.yml')):
+        shipped = config_dir() / f'{name}.yaml'
+        if shipped.is_file() or name in robot_names():
+            return shipped
     return Path(name)
+
+
+# --------------------------------------------------------------------------------------------
+# Compatibility (remove once unused): the fixed robot's limits under their old module names.
+# Robot facts live in the robot description; use ``load_robot(name)`` or ``robot_of(cfg)``.
+
+_COMPAT = {'READY_Q': 'ready_q', 'Q_MIN': 'q_min', 'Q_MAX': 'q_max', 'QD_MAX': 'qd_max',
+           'TAU_MAX': 'tau_max'}
+
+
+def __getattr__(name):
+    """Serve the deprecated ``READY_Q``, ``Q_MIN``, ... from the ``fixed`` description."""
+    if name in _COMPAT:
+        return [float(v) for v in getattr(load_robot('fixed'), _COMPAT[name])]
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -19,14 +19,34 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .config import config_dir, ConfigError
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, of the wrong type or out of range.
+
+    Defined here, the leaf of ``core`` (re-exported by :mod:`hmppi_ros.core.config`), so that
+    the config can validate robot names against the descriptions without an import cycle.
+    """
+
+
+def config_dir():
+    """Return the directory holding the shipped ``config/*.yaml`` files."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory('hmppi_ros')) / 'config'
+        if share.is_dir():
+            return share
+    except Exception:  # noqa: BLE001 - no ament index (plain checkout): use the source tree
+        pass
+    return Path(__file__).resolve().parents[2] / 'config'
 
 _ARM_KEYS = ('name', 'description', 'urdf', 'base_link', 'ee_link', 'ft_link', 'joints',
              'held_joints', 'q_min', 'q_max', 'qd_max', 'tau_max', 'ready_q', 'kp', 'kd',
              'shoulder_height', 'reach', 'collision_spheres', 'arm_mount', 'base')
+# Optional keys and their defaults (None: computed, see load_robot).
+_OPTIONAL = {'posture_weights': None}
 _BASE_KEYS = ('urdf', 'link', 'mount_joint', 'size', 'wheel_positions', 'wheel_radius',
               'max_velocity', 'collision_spheres')
-PER_JOINT = ('q_min', 'q_max', 'qd_max', 'tau_max', 'ready_q', 'kp', 'kd')
+PER_JOINT = ('q_min', 'q_max', 'qd_max', 'tau_max', 'ready_q', 'kp', 'kd', 'posture_weights')
 
 
 @dataclass(frozen=True)
@@ -77,6 +97,7 @@ class RobotDescription:
     ready_q: np.ndarray
     kp: np.ndarray
     kd: np.ndarray
+    posture_weights: np.ndarray
     shoulder_height: float
     reach: float
     collision_spheres: tuple
@@ -196,7 +217,7 @@ def load_robot(name_or_path):
     """
     data, path = _read(name_or_path)
     src = str(path)
-    unknown = set(data) - set(_ARM_KEYS)
+    unknown = set(data) - set(_ARM_KEYS) - set(_OPTIONAL)
     missing = set(_ARM_KEYS) - set(data)
     if unknown or missing:
         raise ConfigError(f'{src}: unknown keys {sorted(unknown)}, missing keys '
@@ -205,7 +226,11 @@ def load_robot(name_or_path):
     n = len(joints)
     if n < 1 or len(set(joints)) != n:
         raise ConfigError(f'{src}: joints must be distinct names')
+    if data.get('posture_weights') is None:
+        data['posture_weights'] = [1.0] * n
     arrays = {k: _array(data, k, n, src) for k in PER_JOINT}
+    if np.any(arrays['posture_weights'] < 0):
+        raise ConfigError(f'{src}: posture_weights must be >= 0')
     if np.any(arrays['q_min'] >= arrays['q_max']):
         raise ConfigError(f'{src}: q_min must be below q_max for every joint')
     for k in ('qd_max', 'tau_max'):

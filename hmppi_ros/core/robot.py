@@ -1,39 +1,54 @@
-"""Batched Panda kinematics: the URDF chain from pytorch-kinematics and a fused fast path.
+"""Batched arm kinematics from a robot description: the URDF chain and a fused fast path.
+
+:class:`ArmKinematics` reads everything from a :class:`~hmppi_ros.core.description.
+RobotDescription`: the URDF, the chain from ``base_link`` to ``ee_link``, the controlled joints
+(in the description's order), the held joints (folded in as constants at their hold value), the
+arm mount on a mobile base and the collision spheres.
 
 The fast path is built from the parsed chain at construction time (no hand-typed DH): the fixed
 transforms between joints are folded into constants, and each constant rotation is applied as a
 sparse linear combination of rotation columns, so zero coefficients cost nothing in the hot loop.
-Tensors use a columns layout, ``(3, N)`` per column, so every step is a contiguous elementwise
-kernel (measured 20x faster than pytorch-kinematics on 20 000 poses, DESIGN §6).
+A revolute joint about any axis ``a`` becomes ``A Rz(q) A^T`` with a constant ``A`` whose third
+column is ``a``; both constants fold into their neighbours, so every joint costs one z-rotation
+(axes ``+-z``, as on the Panda and the iiwa, need no ``A`` at all). Prismatic joints add
+``q`` times a constant direction. Tensors use a columns layout, ``(3, N)`` per column, so every
+step is a contiguous elementwise kernel (measured 20x faster than pytorch-kinematics on 20 000
+poses, DESIGN §6).
+
+Collision-sphere centres ride the same recursion: a centre ``c`` on link ``L`` is the running
+frame at ``L`` applied to a constant, so :meth:`ArmKinematics.points` costs one sparse
+combination per sphere and stops at the last link that carries one.
 """
 
 from dataclasses import dataclass
-import os
+from pathlib import Path
 
 import numpy as np
 import torch
 
-ARM_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
-EE_LINK = 'panda_hand'
+from .description import ConfigError, load_robot, RobotDescription
+from .rotations import matrix_to_quat, quat_to_matrix, rotation_angle  # noqa: F401 re-export
+
+__all__ = ['ArmKinematics', 'Frames', 'PandaKinematics', 'build_chain', 'matrix_to_quat',
+           'quat_to_matrix', 'rotation_angle']
 
 
-def panda_urdf_path():
-    """Return the path of ``franka_panda/panda.urdf`` shipped in ``pybullet_data``."""
-    import pybullet_data  # data only: does not import pybullet itself
-    return os.path.join(pybullet_data.getDataPath(), 'franka_panda', 'panda.urdf')
+def build_chain(urdf_path=None, ee_link=None, dtype=torch.float32, device='cpu', base_link=''):
+    """Parse a URDF into a pytorch-kinematics serial chain from ``base_link`` to ``ee_link``.
 
-
-def build_chain(urdf_path=None, ee_link=EE_LINK, dtype=torch.float32, device='cpu'):
-    """Parse the Panda URDF into a pytorch-kinematics serial chain ending at ``ee_link``.
-
-    :param urdf_path: URDF file; default is the pybullet_data Panda
-    :param ee_link: end link of the chain
+    :param urdf_path: URDF file; default: the ``fixed`` robot's
+    :param ee_link: end link of the chain; default: the ``fixed`` robot's ``ee_link``
     :param dtype: torch dtype
     :param device: torch device
+    :param base_link: first link of the chain ('' = the URDF's root link)
     """
     import pytorch_kinematics as pk
-    with open(urdf_path or panda_urdf_path(), 'rb') as f:
-        chain = pk.build_serial_chain_from_urdf(f.read(), ee_link)
+    if urdf_path is None or ee_link is None:
+        fixed = load_robot('fixed')
+        urdf_path = urdf_path or fixed.urdf_path()
+        ee_link = ee_link or fixed.ee_link
+    with open(urdf_path, 'rb') as f:
+        chain = pk.build_serial_chain_from_urdf(f.read(), ee_link, base_link)
     return chain.to(dtype=dtype, device=device)
 
 
@@ -66,180 +81,303 @@ def _combine(cols, terms):
     return out
 
 
-class PandaKinematics:
-    """Forward kinematics of the Panda arm, batched, with an optional mobile base (eq. 7).
+def _axis_frame(axis):
+    """A rotation ``A`` (4x4) with ``A e_z = axis``, so ``R_axis(q) = A Rz(q) A^T``."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    m = np.eye(4)
+    m[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    return m
 
-    :param urdf_path: URDF file; default is the pybullet_data Panda
-    :param ee_link: end-effector link (``panda_hand``)
-    :param arm_mount: ``(3,)`` position of ``panda_link0`` in ``base_link`` (mobile only)
+
+def _offset(t):
+    return np.eye(4) if t is None else t.get_matrix()[0].numpy()
+
+
+def _resolve(robot):
+    if isinstance(robot, RobotDescription):
+        return robot
+    if isinstance(robot, (str, Path)):
+        return load_robot(str(robot))
+    raise TypeError(f'expected a RobotDescription or a robot name, got {robot!r}')
+
+
+class ArmKinematics:
+    """Forward kinematics of a robot description's arm, batched, with its mobile base (eq. 7).
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` or a robot name
+        (``fixed``, ``mobile``, ``iiwa`` or a description path)
     :param dtype: torch dtype
     :param device: torch device
+    :param arm_mount: ``(3,)`` position of the arm base in the base frame, m; default the
+        description's ``arm_mount`` (used only when a base pose is given)
+    :raises ConfigError: the URDF chain does not match the description's joints, or a
+        collision sphere sits on a link outside the chain
     """
 
-    def __init__(self, urdf_path=None, ee_link=EE_LINK, arm_mount=(0.0, 0.0, 0.0),
-                 dtype=torch.float32, device='cpu'):
+    def __init__(self, robot, dtype=torch.float32, device='cpu', arm_mount=None):
+        self.robot = _resolve(robot)
         self.dtype = dtype
         self.device = torch.device(device)
-        self.chain = build_chain(urdf_path, ee_link, torch.float64, 'cpu')
-        self.joint_names = self.chain.get_joint_parameter_names()
-        self.arm_mount = torch.as_tensor(arm_mount, dtype=dtype, device=self.device)
-        self._program = self._compile_chain()
+        r = self.robot
+        self.chain = build_chain(r.urdf_path(), r.ee_link, torch.float64, 'cpu', r.base_link)
+        mount = r.arm_mount if arm_mount is None else arm_mount
+        self.arm_mount = torch.as_tensor(tuple(float(v) for v in mount), dtype=dtype,
+                                         device=self.device)
+        self.joint_names = list(r.joints)
+        spheres = list(r.collision_spheres)
+        self._program, self._point_program = self._compile_chain(spheres)
+        base_spheres = r.base.collision_spheres if r.base is not None else ()
+        self._base_centers = torch.as_tensor([s.center for s in base_spheres],
+                                             dtype=dtype, device=self.device).reshape(-1, 3)
+        self.sphere_links = [s.link for s in spheres] + [s.link for s in base_spheres]
+        self.sphere_radii = torch.as_tensor([s.radius for s in spheres + list(base_spheres)],
+                                            dtype=dtype, device=self.device)
 
-    def _compile_chain(self):
-        """Fold fixed transforms into constants; record the per-joint z-rotation steps."""
-        program = []  # ('const', R (3x3), p (3,)) or ('rotz', joint index, sign)
+    def _compile_chain(self, spheres):
+        """Fold fixed transforms into constants; record one z-rotation step per joint.
+
+        :returns: ``(ee program, point program)``; the second computes sphere centres
+        """
+        r = self.robot
+        src = r.source or r.name
+        program = []  # ('const', R, p) | ('rotz', j, sign) | ('slide', j, dir) | ('pt', k, c)
         pending = np.eye(4)
-        joint = 0
+        order = []
+        pending_spheres = {i: s for i, s in enumerate(spheres)}
         for frame in self.chain._serial_frames:
-            if frame.joint.offset is not None:
-                pending = pending @ frame.joint.offset.get_matrix()[0].numpy()
-            if frame.joint.joint_type == 'revolute':
-                axis = frame.joint.axis.numpy()
-                if np.allclose(axis, [0, 0, 1]):
-                    sign = 1.0
-                elif np.allclose(axis, [0, 0, -1]):
-                    sign = -1.0
+            joint = frame.joint
+            # pytorch-kinematics composes link offset @ joint offset, then the joint motion.
+            pending = pending @ _offset(frame.link.offset) @ _offset(joint.offset)
+            kind = joint.joint_type
+            if kind != 'fixed':
+                name = joint.name
+                axis = joint.axis.numpy().astype(float)
+                if name in r.held_joints:
+                    value = r.held_joints[name]
+                    motion = np.eye(4)
+                    if kind == 'revolute':
+                        a = _axis_frame(axis)
+                        c, s = np.cos(value), np.sin(value)
+                        rz = np.eye(4)
+                        rz[:2, :2] = [[c, -s], [s, c]]
+                        motion = a @ rz @ a.T
+                    else:
+                        motion[:3, 3] = value * axis
+                    pending = pending @ motion
+                elif name not in r.joints:
+                    raise ConfigError(f'{src}: URDF joint {name!r} between {r.base_link} and '
+                                      f'{r.ee_link} is neither in joints nor in held_joints')
                 else:
-                    raise NotImplementedError(
-                        f'fast FK supports z-axis revolute joints only; {frame.name} has {axis}')
-                program.append(('const', pending[:3, :3].copy(), pending[:3, 3].copy()))
-                program.append(('rotz', joint, sign))
-                pending = np.eye(4)
-                joint += 1
-            elif frame.joint.joint_type != 'fixed':
-                raise NotImplementedError(f'joint type {frame.joint.joint_type} not supported')
-            if frame.link.offset is not None:
-                pending = pending @ frame.link.offset.get_matrix()[0].numpy()
-        program.append(('const', pending[:3, :3].copy(), pending[:3, 3].copy()))
+                    j = r.joints.index(name)
+                    order.append(name)
+                    if kind == 'revolute':
+                        if np.allclose(axis, [0, 0, 1]):
+                            program.append(('const', pending))
+                            program.append(('rotz', j, 1.0))
+                            pending = np.eye(4)
+                        elif np.allclose(axis, [0, 0, -1]):
+                            program.append(('const', pending))
+                            program.append(('rotz', j, -1.0))
+                            pending = np.eye(4)
+                        else:
+                            a = _axis_frame(axis)
+                            program.append(('const', pending @ a))
+                            program.append(('rotz', j, 1.0))
+                            pending = a.T.copy()
+                    elif kind == 'prismatic':
+                        program.append(('const', pending))
+                        program.append(('slide', j, axis / np.linalg.norm(axis)))
+                        pending = np.eye(4)
+                    else:
+                        raise ConfigError(f'{src}: joint {name!r}: type {kind} not supported')
+            # Sphere centres on this link: the running frame applied to pending @ centre.
+            for i in [i for i, s in pending_spheres.items() if s.link == frame.link.name]:
+                c = pending[:3, :3] @ np.asarray(pending_spheres.pop(i).center) + pending[:3, 3]
+                program.append(('pt', i, c))
+        program.append(('const', pending))
+        if order != list(r.joints):
+            raise ConfigError(f'{src}: the URDF chain {r.base_link} -> {r.ee_link} moves '
+                              f'{order}, not the description\'s joints {list(r.joints)}')
+        if pending_spheres:
+            links = sorted({s.link for s in pending_spheres.values()})
+            raise ConfigError(f'{src}: collision spheres on links {links} outside the chain '
+                              f'{r.base_link} -> {r.ee_link}')
         compiled = []
         for op in program:
             if op[0] == 'const':
-                rot, pos = op[1], op[2]
+                m = op[1]
+                rot, pos = m[:3, :3], m[:3, 3]
                 if np.allclose(rot, np.eye(3)) and np.allclose(pos, 0):
                     continue
-                col_terms = [_sparse_terms(rot[:, j]) for j in range(3)]
-                compiled.append(('const', col_terms, _sparse_terms(pos)))
+                compiled.append(('const', [_sparse_terms(rot[:, j]) for j in range(3)],
+                                 _sparse_terms(pos)))
+            elif op[0] in ('slide', 'pt'):
+                compiled.append((op[0], op[1], _sparse_terms(op[2])))
             else:
                 compiled.append(op)
-        if joint != 7:
-            raise ValueError(f'expected 7 revolute joints up to the end effector, found {joint}')
-        return compiled
+        ee = [op for op in compiled if op[0] != 'pt']
+        last = max((k for k, op in enumerate(compiled) if op[0] == 'pt'), default=-1)
+        return ee, compiled[:last + 1]
 
     @property
     def n_joints(self):
-        """Number of arm joints (7)."""
-        return 7
+        """Number of controlled arm joints."""
+        return self.robot.n_joints
 
-    def forward_columns(self, q):
-        """Forward kinematics of the arm, in the arm base frame (``panda_link0``).
+    @property
+    def n_spheres(self):
+        """Number of collision spheres :meth:`points` returns (arm, then base)."""
+        return len(self.sphere_links)
 
-        :param q: ``(N, 7)`` joint positions, rad
-        :returns: :class:`Frames` with ``(3, N)`` tensors
-        """
-        qt = q.T  # (7, N) so each joint angle is a contiguous row
+    def _run(self, q, program, n_points=0):
+        qt = q.T  # (n_joints, N) so each joint angle is a contiguous row
         n = q.shape[0]
         one = torch.ones(1, n, dtype=q.dtype, device=q.device).expand(3, n)
         eye = torch.eye(3, dtype=q.dtype, device=q.device)
-        # Columns of the accumulated rotation and the position; None means still constant.
         cols = [eye[:, j:j + 1] * one for j in range(3)]
         p = torch.zeros(3, n, dtype=q.dtype, device=q.device)
-        for op in self._program:
-            if op[0] == 'const':
+        points = [None] * n_points
+        for op in program:
+            tag = op[0]
+            if tag == 'const':
                 _, col_terms, pos_terms = op
                 if pos_terms:
                     p = p + _combine(cols, pos_terms)
                 cols = [_combine(cols, t) for t in col_terms]
-            else:
+            elif tag == 'rotz':
                 _, j, sign = op
                 c = torch.cos(qt[j])
                 s = torch.sin(qt[j]) if sign > 0 else -torch.sin(qt[j])
                 x, y = cols[0], cols[1]
                 cols = [c * x + s * y, c * y - s * x, cols[2]]
+            elif tag == 'slide':
+                p = p + qt[op[1]] * _combine(cols, op[2])
+            else:
+                _, k, terms = op
+                points[k] = p + _combine(cols, terms) if terms else p
+        return p, cols, points
+
+    def forward_columns(self, q):
+        """Forward kinematics of the arm to ``ee_link``, in the arm base frame (``base_link``).
+
+        :param q: ``(N, n_joints)`` joint positions (rad, m for prismatic joints)
+        :returns: :class:`Frames` with ``(3, N)`` tensors
+        """
+        p, cols, _ = self._run(q, self._program)
         return Frames(p, cols[0], cols[1], cols[2])
 
     def forward_world(self, q, base=None):
         """End-effector frames in the world, composing eq. 7 when a base pose is given.
 
-        :param q: ``(N, 7)`` joint positions, rad
-        :param base: ``(N, 3)`` base poses ``x, y, yaw`` in the world (m, m, rad), or None for a
-            fixed base at the origin
+        :param q: ``(N, n_joints)`` joint positions, rad
+        :param base: ``(N, 3)`` base poses ``x, y, yaw`` in the world (m, m, rad), or None for
+            the arm base at the world origin (a fixed base)
         :returns: :class:`Frames` with ``(3, N)`` tensors
         """
         f = self.forward_columns(q)
         if base is None:
             return f
+        rot, shift = self._planar(base)
+        local = f.p + self.arm_mount[:, None]
+        return Frames(shift(rot(local)), rot(f.x), rot(f.y), rot(f.z))
+
+    @staticmethod
+    def _planar(base):
         c = torch.cos(base[:, 2])
         s = torch.sin(base[:, 2])
 
         def rot(v):
             return torch.stack([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
 
-        local = f.p + self.arm_mount[:, None]
-        p = rot(local)
-        p = torch.stack([p[0] + base[:, 0], p[1] + base[:, 1], p[2]])
-        return Frames(p, rot(f.x), rot(f.y), rot(f.z))
+        def shift(v):
+            return torch.stack([v[0] + base[:, 0], v[1] + base[:, 1], v[2]])
+
+        return rot, shift
 
     def forward(self, q, base=None):
         """End-effector pose as matrices.
 
-        :param q: ``(N, 7)`` joint positions, rad
+        :param q: ``(N, n_joints)`` joint positions, rad
         :param base: optional ``(N, 3)`` base poses
         :returns: ``(pos (N, 3), rot (N, 3, 3))``
         """
         return self.forward_world(q, base).matrices()
 
+    def points(self, q, base=None):
+        """World positions of the collision-sphere centres (arm spheres, then base spheres).
+
+        Order and radii: :attr:`sphere_links`, :attr:`sphere_radii` (``(S,)``, m).
+
+        :param q: ``(N, n_joints)`` joint positions, rad
+        :param base: ``(N, 3)`` base poses ``x, y, yaw`` (mobile); None puts the base (or the
+            fixed arm base) at the world origin
+        :returns: ``(N, S, 3)`` tensor, m
+        """
+        n_arm = len(self.robot.collision_spheres)
+        _, _, pts = self._run(q, self._point_program, n_arm)
+        n = q.shape[0]
+        arm = (torch.stack(pts) if pts else q.new_zeros(0, 3, n))     # (S_arm, 3, N)
+        if self.robot.base is None:
+            return arm.permute(2, 0, 1)
+        arm = arm + self.arm_mount[None, :, None]
+        base_pts = self._base_centers.to(q.dtype)[:, :, None].expand(-1, -1, n)
+        local = torch.cat([arm, base_pts], dim=0)                          # (S, 3, N)
+        if base is None:
+            return local.permute(2, 0, 1)
+        c = torch.cos(base[:, 2])
+        s = torch.sin(base[:, 2])
+        x = c * local[:, 0] - s * local[:, 1] + base[:, 0]
+        y = s * local[:, 0] + c * local[:, 1] + base[:, 1]
+        return torch.stack([x, y, local[:, 2]], dim=-1)
+
     def forward_reference(self, q):
         """The same FK through pytorch-kinematics (slow; for tests and the benchmark peer).
 
-        :param q: ``(N, 7)`` joint positions, rad
+        :param q: ``(N, n_joints)`` joint positions, rad
         :returns: ``(pos (N, 3), rot (N, 3, 3))``
         """
-        m = self.chain.forward_kinematics(q.to(torch.float64)).get_matrix()
+        m = self.chain.forward_kinematics(self._chain_input(q)).get_matrix()
         return m[:, :3, 3].to(q.dtype), m[:, :3, :3].to(q.dtype)
 
+    def link_poses_reference(self, q):
+        """Every chain link's pose through pytorch-kinematics (tests).
 
-def quat_to_matrix(q):
-    """Rotation matrix of a unit quaternion ``x, y, z, w``.
+        :param q: ``(N, n_joints)`` joint positions, rad
+        :returns: ``{link: (pos (N, 3), rot (N, 3, 3))}`` in the arm base frame
+        """
+        out = self.chain.forward_kinematics(self._chain_input(q), end_only=False)
+        return {k: (v.get_matrix()[:, :3, 3].to(q.dtype), v.get_matrix()[:, :3, :3].to(q.dtype))
+                for k, v in out.items()}
 
-    :param q: sequence of 4 floats (normalised here)
-    :returns: ``(3, 3)`` numpy array
+    def _chain_input(self, q):
+        """Joint vector in the chain's order, held joints at their hold values (float64)."""
+        names = self.chain.get_joint_parameter_names()
+        q = q.to(torch.float64)
+        cols = []
+        for name in names:
+            if name in self.robot.held_joints:
+                cols.append(torch.full_like(q[:, 0], self.robot.held_joints[name]))
+            else:
+                cols.append(q[:, self.robot.joints.index(name)])
+        return torch.stack(cols, dim=1)
+
+
+class PandaKinematics(ArmKinematics):
+    """Deprecated: ``ArmKinematics(load_robot('fixed'), ...)``; kept while callers move over.
+
+    :param urdf_path: ignored unless given (the ``fixed`` description's URDF)
+    :param ee_link: ignored unless given (the ``fixed`` description's ``ee_link``)
+    :param arm_mount: ``(3,)`` arm base in the base frame (mobile callers pass theirs)
+    :param dtype: torch dtype
+    :param device: torch device
     """
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
-
-def matrix_to_quat(r):
-    """Unit quaternion ``x, y, z, w`` of a rotation matrix.
-
-    :param r: ``(3, 3)`` rotation matrix
-    """
-    r = np.asarray(r, dtype=float)
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * np.sqrt(t + 1.0)
-        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = [0.0] * 4
-        q[i] = s / 4
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-        q[3] = (r[k, j] - r[j, k]) / s
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
-
-
-def rotation_angle(r_a, r_b):
-    """Geodesic angle between two rotation matrices, rad.
-
-    :param r_a: ``(3, 3)``
-    :param r_b: ``(3, 3)``
-    """
-    c = (np.trace(np.asarray(r_a).T @ np.asarray(r_b)) - 1.0) / 2.0
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+    def __init__(self, urdf_path=None, ee_link=None, arm_mount=(0.0, 0.0, 0.0),
+                 dtype=torch.float32, device='cpu'):
+        if urdf_path is not None or ee_link is not None:
+            raise TypeError('PandaKinematics takes no urdf_path/ee_link any more: write a '
+                            'robot description and use ArmKinematics')
+        super().__init__(load_robot('fixed'), dtype=dtype, device=device, arm_mount=arm_mount)
