@@ -9,7 +9,10 @@ import pytest
 
 from hmppi_ros.core.computed_torque import (acceleration_gains, ComputedTorque,
                                             make_computed_torque, stable_gains)
-from hmppi_ros.core.config import ControllerConfig, TAU_MAX
+from hmppi_ros.core.config import ControllerConfig
+from hmppi_ros.core.description import load_robot
+
+ROBOT = load_robot('fixed')
 
 # A typical Panda mass-matrix diagonal at the ready pose (kg m^2); the wrist is tiny (DESIGN §6).
 M_DIAG = np.array([0.35, 2.2, 0.45, 1.0, 0.02, 0.03, 0.004])
@@ -17,6 +20,8 @@ M_DIAG = np.array([0.35, 2.2, 0.45, 1.0, 0.02, 0.03, 0.004])
 
 class ConstantModel:
     """``M`` constant, ``C qd + g`` = a constant gravity vector plus linear damping."""
+
+    robot = ROBOT   # ComputedTorque takes its default tau_max from the model's robot
 
     def __init__(self, mass, gravity=None, damping=0.0):
         self.mass = np.asarray(mass, dtype=float)
@@ -66,7 +71,7 @@ def test_torque_is_clipped_and_clipping_is_counted():
     q = np.zeros(7)
     big = np.array([1000.0, -1000.0, 1000.0, -1000.0, 1000.0, -1000.0, 1000.0])
     tau = law.torque(q, q, q, q, big)
-    limits = np.asarray(TAU_MAX)
+    limits = np.array([87.0] * 4 + [12.0] * 3)     # the Panda's (DESIGN §4)
     # Joints whose unclipped torque exceeds the limit sit exactly on it, with the right sign.
     raw = M_DIAG * big
     over = np.abs(raw) > limits
@@ -198,10 +203,25 @@ def test_acceleration_space_pd_is_stable_on_the_coupled_mode():
 
 
 def test_acceleration_gains_capped_by_period():
-    kp, kd = acceleration_gains(20.0, 0.005, 0.3)       # w dt = 0.1 < 0.3: bandwidth kept
-    assert np.allclose(kp, 400.0) and np.allclose(kd, 40.0)
-    kp, kd = acceleration_gains(20.0, 0.1, 0.3)         # 10 Hz: w = 0.3 / 0.1 = 3 rad/s
-    assert np.allclose(kp, 9.0) and np.allclose(kd, 6.0)
+    kp, kd = acceleration_gains(20.0, 0.005, 0.3, 7)    # w dt = 0.1 < 0.3: bandwidth kept
+    assert np.allclose(kp, 400.0) and np.allclose(kd, 40.0) and kp.shape == (7,)
+    kp, kd = acceleration_gains(20.0, 0.1, 0.3, 6)      # 10 Hz: w = 0.3 / 0.1 = 3 rad/s
+    assert np.allclose(kp, 9.0) and np.allclose(kd, 6.0) and kd.shape == (6,)
+
+
+def test_limits_come_from_the_robot_description():
+    class Bare:
+        def mass_matrix(self, q):
+            return np.eye(7)
+
+    with pytest.raises(ValueError, match='tau_max is needed'):
+        ComputedTorque(Bare(), np.zeros(7), np.zeros(7))
+    cfg = ControllerConfig(robot='iiwa', pd_space='torque')
+    law = make_computed_torque(ConstantModel(np.diag(M_DIAG)), cfg, 1.0 / cfg.rate)
+    np.testing.assert_allclose(law.tau_max, [176.0, 176.0, 110.0, 110.0, 110.0, 40.0, 40.0])
+    big = np.full(7, 1e4)
+    np.testing.assert_allclose(law.torque(np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7),
+                                          big), law.tau_max)
 
 
 def test_acceleration_space_torque_by_hand():

@@ -7,12 +7,16 @@ import pytest
 import torch
 
 from hmppi_ros.core.computed_torque import stable_gains
-from hmppi_ros.core.config import READY_Q, SimConfig
-from hmppi_ros.core.robot import PandaKinematics, quat_to_matrix, rotation_angle
+from hmppi_ros.core.config import SimConfig
+from hmppi_ros.core.description import load_robot
+from hmppi_ros.core.robot import ArmKinematics, quat_to_matrix, rotation_angle
 from hmppi_ros.sim import wheels as wh
 from hmppi_ros.sim.world import World
 
+ROBOT = load_robot('mobile')
 MOUNT = (0.0, 0.0, 0.34)
+READY_Q = ROBOT.ready_q
+SW = wh.Swerve(ROBOT.base)
 
 
 @pytest.fixture(scope='module')
@@ -24,7 +28,7 @@ def world():
 
 @pytest.fixture(scope='module')
 def kin():
-    return PandaKinematics(arm_mount=MOUNT, dtype=torch.float64)
+    return ArmKinematics(ROBOT, dtype=torch.float64, arm_mount=MOUNT)
 
 
 class ArmHold:
@@ -35,8 +39,7 @@ class ArmHold:
         self.model = w.dynamics_model()
         self.q0 = np.array(READY_Q)
         m_diag = np.diag(self.model.mass_matrix(self.q0))
-        self.kp, self.kd = stable_gains([100.0] * 4 + [75.0, 40.0, 30.0],
-                                        [20.0] * 4 + [7.5, 5.0, 3.0], m_diag, w.dt, 0.3)
+        self.kp, self.kd = stable_gains(ROBOT.kp, ROBOT.kd, m_diag, w.dt, 0.3)
 
     def __call__(self):
         q, qd = self.w.joint_state()
@@ -84,7 +87,7 @@ def test_straight_drive(world, kin):
     np.testing.assert_allclose(s.base_vel, (0.3, 0.0, 0.0), atol=0.01)
     steer, speed = world.wheel_state()
     np.testing.assert_allclose(steer, 0.0, atol=0.01)
-    np.testing.assert_allclose(speed, 0.3 / wh.WHEEL_RADIUS, rtol=0.02)
+    np.testing.assert_allclose(speed, 0.3 / SW.radius, rtol=0.02)
     err = assert_hand_matches_fk(world, kin)
     print(f'hand vs eq. 7 FK after driving: {err:.1e} m')
 
@@ -114,7 +117,7 @@ def test_turn_in_place(world, kin):
     assert s.base[2] == pytest.approx(1.0, abs=0.1)
     assert np.hypot(s.base[0], s.base[1]) < 0.02
     steer, speed = world.wheel_state()
-    steer_map, speed_map = wh.twist_to_wheels((0.0, 0.0, 0.5))
+    steer_map, speed_map = SW.twist_to_wheels((0.0, 0.0, 0.5))
     np.testing.assert_allclose(world.wheel_targets[0], steer_map)
     np.testing.assert_allclose(steer, steer_map, atol=0.01)
     np.testing.assert_allclose(speed, speed_map, rtol=0.03)
@@ -129,11 +132,11 @@ def test_combined_twist_and_read_out(world, kin):
     s = world.state()
     np.testing.assert_allclose(s.base_vel, twist, atol=0.01)
     steer, speed = world.wheel_state()
-    steer_map, speed_map = wh.twist_to_wheels(twist)
+    steer_map, speed_map = SW.twist_to_wheels(twist)
     np.testing.assert_allclose(steer, steer_map, atol=0.01)
     np.testing.assert_allclose(speed, speed_map, rtol=0.03)
     # Odometry from the measured wheels agrees with the body read-out.
-    np.testing.assert_allclose(wh.wheels_to_twist(steer, speed), twist, atol=0.01)
+    np.testing.assert_allclose(SW.wheels_to_twist(steer, speed), twist, atol=0.01)
     assert_hand_matches_fk(world, kin)
     # Limits: an over-fast command is clipped to 0.5 m/s.
     drive(world, (2.0, 0.0, 0.0), 1.0, hold)
@@ -193,17 +196,17 @@ def test_bad_twist_is_rejected_before_anything_is_applied(world):
 
 def test_wheels_keep_their_side_when_a_sideways_command_wobbles():
     """Across +-90 degrees the map keeps the nearest equivalent steer angle (hysteresis)."""
-    steer, speed = wh.twist_to_wheels((0.002, 0.3, 0.0))
+    steer, speed = SW.twist_to_wheels((0.002, 0.3, 0.0))
     np.testing.assert_allclose(steer, math.atan2(0.3, 0.002))
     # The direction wobbles just past 90 degrees: folding into [-pi/2, pi/2] would turn every
     # wheel by half a turn to -1.56 rad; the nearest equivalent stays at +1.58 rad.
-    steer2, speed2 = wh.twist_to_wheels((-0.002, 0.3, 0.0), steer)
+    steer2, speed2 = SW.twist_to_wheels((-0.002, 0.3, 0.0), steer)
     np.testing.assert_allclose(steer2, math.atan2(0.3, -0.002))
     assert np.all(speed2 > 0)
-    np.testing.assert_allclose(wh.wheels_to_twist(steer2, speed2), (-0.002, 0.3, 0.0),
+    np.testing.assert_allclose(SW.wheels_to_twist(steer2, speed2), (-0.002, 0.3, 0.0),
                                atol=1e-12)
     # Beyond the steer range the wheel folds back and spins backwards.
-    steer3, speed3 = wh.twist_to_wheels((-0.3, 0.05, 0.0), steer2)
+    steer3, speed3 = SW.twist_to_wheels((-0.3, 0.05, 0.0), steer2)
     assert np.all(np.abs(steer3) <= wh.STEER_LIMIT) and np.all(speed3 < 0)
-    np.testing.assert_allclose(wh.wheels_to_twist(steer3, speed3), (-0.3, 0.05, 0.0),
+    np.testing.assert_allclose(SW.wheels_to_twist(steer3, speed3), (-0.3, 0.05, 0.0),
                                atol=1e-12)

@@ -10,35 +10,37 @@ Two forms of the PD part, chosen by ``pd_space``:
   one bandwidth w is stable in every posture as long as ``w * period`` stays small; the
   torque-space gains have to be capped per coupled mode instead (below).
 
-Both are clipped to tau_max.
+Both are clipped to tau_max, the robot description's torque limits.
 
 The report's eq. 1 has no g(q); PyBullet (like a bare robot) needs it. Under a zero-order hold
-the PD part is only stable while Kd_i dt / M_ii stays well below 1 (DESIGN §6: the wrist has
-M_77 ~ 0.004 kg m^2), so :func:`stable_gains` scales the nominal gains per joint from the mass
-matrix diagonal and the command period.
+the PD part is only stable while Kd_i dt / M_ii stays well below 1 (DESIGN §6: the Panda's
+wrist has M_77 ~ 0.004 kg m^2), so :func:`stable_gains` scales the nominal gains per joint from
+the mass matrix and the command period.
+
+Shapes: ``n`` is the robot's arm joint count (``RobotDescription.n_joints``).
 """
 
 from typing import Protocol
 
 import numpy as np
 
-from .config import TAU_MAX
+from .config import robot_of
 
 
 class DynamicsModel(Protocol):
-    """Rigid-body model of the 7 arm joints (fingers held)."""
+    """Rigid-body model of the ``n`` arm joints (held joints held)."""
 
     def mass_matrix(self, q):
-        """Return ``M(q)``, ``(7, 7)``.
+        """Return ``M(q)``, ``(n, n)``.
 
-        :param q: ``(7,)`` joint positions, rad
+        :param q: ``(n,)`` joint positions, rad
         """
 
     def bias(self, q, qd):
-        """Return ``C(q, qd) qd + g(q)``, ``(7,)``.
+        """Return ``C(q, qd) qd + g(q)``, ``(n,)``.
 
-        :param q: ``(7,)`` joint positions, rad
-        :param qd: ``(7,)`` joint velocities, rad/s
+        :param q: ``(n,)`` joint positions, rad
+        :param qd: ``(n,)`` joint velocities, rad/s
         """
 
 
@@ -46,13 +48,13 @@ def stable_gains(kp, kd, mass_diag, period, margin):
     """Scale PD gains so that a zero-order hold of length ``period`` stays stable.
 
     Criterion: the largest eigenvalue of ``period * M^-1 Kd`` stays at or below ``margin``
-    (the held damping term must not overshoot within one hold). With ``mass_diag`` a ``(7,)``
+    (the held damping term must not overshoot within one hold). With ``mass_diag`` an ``(n,)``
     diagonal this is the per-joint rule ``Kd_i period / M_ii <= margin``. A diagonal ignores
     the coupling, though: at the ready pose the true eigenvalue is about twice the per-joint
     ratio, and where joints 1 and 3 line up (``q2`` near 0) the mode ``q1 - q3`` has a few
     hundredths of a kg m^2, so gains capped from the ready-pose diagonal diverge there (sim
-    test in ``test/test_sim_computed_torque.py``). Pass full mass matrices, ``(7, 7)`` or a
-    stack ``(N, 7, 7)`` sampled over the postures to be visited (or the current ``M`` every
+    test in ``test/test_sim_computed_torque.py``). Pass full mass matrices, ``(n, n)`` or a
+    stack ``(N, n, n)`` sampled over the postures to be visited (or the current ``M`` every
     cycle), to get gains that satisfy the criterion on each of them:
 
     1. each joint's damping is capped at ``margin * m_i / period`` with ``m_i = 1 / (M^-1)_ii``,
@@ -63,10 +65,10 @@ def stable_gains(kp, kd, mass_diag, period, margin):
     3. a joint whose damping was reduced gets its stiffness capped so it keeps a damping ratio
        of at least 0.7 (``Kp <= Kd^2 / (2 m_i)``).
 
-    :param kp: ``(7,)`` nominal stiffness, N*m/rad
-    :param kd: ``(7,)`` nominal damping, N*m*s/rad
-    :param mass_diag: ``(7,)`` diagonal of M at a typical posture, or full mass matrices
-        ``(7, 7)`` / ``(N, 7, 7)``, kg*m^2
+    :param kp: ``(n,)`` nominal stiffness, N*m/rad
+    :param kd: ``(n,)`` nominal damping, N*m*s/rad
+    :param mass_diag: ``(n,)`` diagonal of M at a typical posture, or full mass matrices
+        ``(n, n)`` / ``(N, n, n)``, kg*m^2
     :param period: command period (zero-order hold), s
     :param margin: largest allowed eigenvalue of ``period * M^-1 Kd`` (``Kd dt / M_ii``)
     :returns: ``(kp, kd)`` numpy arrays
@@ -93,7 +95,7 @@ def stable_gains(kp, kd, mass_diag, period, margin):
     return kp_s, kd_s
 
 
-def acceleration_gains(bandwidth, period, margin):
+def acceleration_gains(bandwidth, period, margin, n_joints):
     """PD gains for the acceleration-space law, capped for a zero-order hold of ``period``.
 
     ``w = min(bandwidth, margin / period)``; ``Kp = w^2``, ``Kd = 2 w`` (critically damped).
@@ -101,43 +103,56 @@ def acceleration_gains(bandwidth, period, margin):
     :param bandwidth: wanted closed-loop bandwidth w, rad/s
     :param period: command period (zero-order hold), s
     :param margin: largest allowed ``w * period``
-    :returns: ``(kp, kd)`` as ``(7,)`` arrays, 1/s^2 and 1/s
+    :param n_joints: number of arm joints n
+    :returns: ``(kp, kd)`` as ``(n,)`` arrays, 1/s^2 and 1/s
     """
     w = min(float(bandwidth), float(margin) / float(period))
-    return np.full(7, w * w), np.full(7, 2.0 * w)
+    return np.full(n_joints, w * w), np.full(n_joints, 2.0 * w)
 
 
 def make_computed_torque(model, cfg, period):
     """Build the computed-torque law a component config asks for, stable at ``period``.
 
+    The robot (``cfg.robot``) gives the torque limits and, for torque-space gains, the ready
+    pose at which the mass matrix caps them.
+
     :param model: a :class:`DynamicsModel`
-    :param cfg: a config with ``pd_space``, ``pd_bandwidth``, ``kp``, ``kd``, ``gain_margin``
-        (``ControllerConfig`` or ``PlannerConfig`` for the single-level baseline)
+    :param cfg: a config with ``robot``, ``pd_space``, ``pd_bandwidth``, ``kp``, ``kd``,
+        ``gain_margin`` (``ControllerConfig`` or ``PlannerConfig`` for the single-level
+        baseline)
     :param period: command period, s
     :returns: :class:`ComputedTorque`
     """
+    robot = robot_of(cfg, type(cfg).__name__)
     if cfg.pd_space == 'acceleration':
-        kp, kd = acceleration_gains(cfg.pd_bandwidth, period, cfg.gain_margin)
+        kp, kd = acceleration_gains(cfg.pd_bandwidth, period, cfg.gain_margin, robot.n_joints)
     else:
-        from .config import READY_Q
-        kp, kd = stable_gains(cfg.kp, cfg.kd, model.mass_matrix(np.asarray(READY_Q)), period,
+        kp, kd = stable_gains(cfg.kp, cfg.kd, model.mass_matrix(robot.ready_q), period,
                               cfg.gain_margin)
-    return ComputedTorque(model, kp, kd, space=cfg.pd_space)
+    return ComputedTorque(model, kp, kd, tau_max=robot.tau_max, space=cfg.pd_space)
 
 
 class ComputedTorque:
-    """Eq. 1 with gravity, clipped to the Franka torque limits.
+    """Eq. 1 with gravity, clipped to the robot's torque limits.
 
     :param model: a :class:`DynamicsModel`
-    :param kp: ``(7,)`` stiffness: N*m/rad in torque space, 1/s^2 in acceleration space
-    :param kd: ``(7,)`` damping: N*m*s/rad in torque space, 1/s in acceleration space
-    :param tau_max: ``(7,)`` torque limits, N*m
+    :param kp: ``(n,)`` stiffness: N*m/rad in torque space, 1/s^2 in acceleration space
+    :param kd: ``(n,)`` damping: N*m*s/rad in torque space, 1/s in acceleration space
+    :param tau_max: ``(n,)`` torque limits, N*m; default the ``tau_max`` of the model's robot
+        description (``model.robot``, as :class:`~hmppi_ros.sim.dynamics.PyBulletDynamics`
+        has)
     :param space: ``torque`` or ``acceleration`` (see the module docstring)
+    :raises ValueError: an unknown space, or no ``tau_max`` and a model without a robot
     """
 
-    def __init__(self, model, kp, kd, tau_max=TAU_MAX, space='torque'):
+    def __init__(self, model, kp, kd, tau_max=None, space='torque'):
         if space not in ('torque', 'acceleration'):
             raise ValueError(f'space must be torque or acceleration, got {space!r}')
+        if tau_max is None:
+            robot = getattr(model, 'robot', None)
+            if robot is None:
+                raise ValueError('tau_max is needed: the model names no robot description')
+            tau_max = robot.tau_max
         self.model = model
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
@@ -148,12 +163,12 @@ class ComputedTorque:
     def torque(self, q, qd, q_des, qd_des, qdd_des):
         """Compute the joint torques.
 
-        :param q: ``(7,)`` measured positions, rad
-        :param qd: ``(7,)`` measured velocities, rad/s
-        :param q_des: ``(7,)`` desired positions, rad
-        :param qd_des: ``(7,)`` desired velocities, rad/s
-        :param qdd_des: ``(7,)`` desired accelerations, rad/s^2
-        :returns: ``(7,)`` torques, N*m, clipped to ``tau_max``
+        :param q: ``(n,)`` measured positions, rad
+        :param qd: ``(n,)`` measured velocities, rad/s
+        :param q_des: ``(n,)`` desired positions, rad
+        :param qd_des: ``(n,)`` desired velocities, rad/s
+        :param qdd_des: ``(n,)`` desired accelerations, rad/s^2
+        :returns: ``(n,)`` torques, N*m, clipped to ``tau_max``
         """
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)

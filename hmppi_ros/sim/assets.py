@@ -1,15 +1,19 @@
-"""Robot description files: the shipped base URDF and the Panda variants the worlds load.
+"""The URDF a world loads, built from a robot description.
 
-The shipped files hold no machine paths; the Panda's mesh files are resolved against
-``pybullet_data`` at run time and the generated text goes to a temporary file.
+The shipped files hold no machine paths; a description names its URDF as ``pybullet_data:REL``
+or ``package:REL`` (:func:`~hmppi_ros.core.description.resolve_urdf`), its mesh paths are
+resolved against the URDF's own directory at run time, and the generated text goes to a
+temporary file.
 
-- :func:`panda_urdf_text`: the pybullet_data Panda with its fingers welded open (fixed joints
-  at ``finger_position``). Held fingers are what the 9-DoF dynamics model assumes (finger
-  velocity and acceleration zero), so welding them is exact, and it drops two DoF and four
-  constraint rows (motor and joint limit) from every physics step.
-- :func:`mobile_urdf_text`: that Panda grafted onto ``urdf/tidybot_base.urdf`` with a fixed
-  ``panda_mount_joint`` at ``arm_mount``: one multibody, a rigid mount (no soft constraint
-  between base and arm).
+- :func:`arm_tree`: the arm URDF with the description's ``held_joints`` welded (fixed joints
+  at their hold values; the Panda's fingers at 0.04 m). Held joints are what the dynamics model
+  assumes (their velocity and acceleration zero), so welding them is exact, and it drops their
+  DoF and constraint rows (motor and joint limit) from every physics step.
+- :func:`robot_urdf_text`: that arm alone (fixed base), or grafted onto the description's base
+  URDF with a fixed ``base.mount_joint`` at ``arm_mount``: one multibody, a rigid mount (no soft
+  constraint between base and arm).
+- :func:`swerve_joints`: the steer and wheel joints of a swerve base URDF, matched to the
+  description's wheel positions.
 """
 
 import math
@@ -18,36 +22,9 @@ from pathlib import Path
 import tempfile
 import xml.etree.ElementTree as ET
 
-import pybullet_data
+import numpy as np
 
-BASE_URDF = 'tidybot_base.urdf'
-PANDA_URDF = os.path.join('franka_panda', 'panda.urdf')
-MOUNT_JOINT = 'panda_mount_joint'
-FINGER_JOINTS = ('panda_finger_joint1', 'panda_finger_joint2')
-# Open gripper, the URDF's upper limit.
-FINGER_HOLD = 0.04
-
-
-def urdf_dir():
-    """Return the directory holding the package's ``urdf/`` files (installed share or source)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        share = Path(get_package_share_directory('hmppi_ros')) / 'urdf'
-        if (share / BASE_URDF).is_file():
-            return share
-    except Exception:  # noqa: BLE001 - no ament index (plain checkout): use the source tree
-        pass
-    return Path(__file__).resolve().parents[2] / 'urdf'
-
-
-def base_urdf_path():
-    """Return the path of the TidyBot++-like base URDF."""
-    return urdf_dir() / BASE_URDF
-
-
-def panda_urdf_path():
-    """Return the path of the pybullet_data Panda URDF."""
-    return Path(pybullet_data.getDataPath()) / PANDA_URDF
+from ..core.description import ConfigError, load_robot
 
 
 def _floats(text, n=3):
@@ -58,77 +35,159 @@ def _floats(text, n=3):
 def _rpy_matrix(r, p, y):
     cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y),
                               math.sin(y))
-    return [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr]]
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
 
 
-def panda_tree(fixed_fingers=True, finger_position=FINGER_HOLD):
-    """Parse the pybullet_data Panda with absolute mesh paths.
+def _matrix_rpy(m):
+    """Fixed-axis roll, pitch, yaw of a rotation matrix (URDF ``rpy``)."""
+    from ..core.rotations import matrix_to_quat, quat_to_rpy
+    return quat_to_rpy(matrix_to_quat(m))
 
-    :param fixed_fingers: weld both finger joints at ``finger_position``
-    :param finger_position: finger opening per finger, m (0 to 0.04)
-    :returns: the ``<robot>`` element
-    """
-    panda_path = panda_urdf_path()
-    panda = ET.parse(panda_path).getroot()
-    panda_dir = panda_path.parent
-    for mesh in panda.iter('mesh'):
+
+def _axis_rotation(axis, angle):
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+def _absolute_meshes(tree, urdf_path):
+    here = Path(urdf_path).parent
+    for mesh in tree.iter('mesh'):
         name = mesh.get('filename', '')
         if name.startswith('package://'):
             name = name[len('package://'):]
         if not os.path.isabs(name):
-            mesh.set('filename', str(panda_dir / name))
-    if fixed_fingers:
-        for joint in panda.iter('joint'):
-            if joint.get('name') not in FINGER_JOINTS:
-                continue
-            origin = joint.find('origin')
-            axis = joint.find('axis')
-            xyz = _floats(origin.get('xyz'))
-            rot = _rpy_matrix(*_floats(origin.get('rpy')))
-            a = _floats(axis.get('xyz'))
-            # The joint axis is in the joint frame, i.e. after the origin's rotation.
-            xyz = [xyz[i] + finger_position * sum(rot[i][k] * a[k] for k in range(3))
-                   for i in range(3)]
-            joint.set('type', 'fixed')
-            origin.set('xyz', ' '.join(repr(v) for v in xyz))
-            for tag in ('axis', 'limit', 'mimic', 'dynamics', 'safety_controller'):
-                for el in joint.findall(tag):
-                    joint.remove(el)
-    return panda
+            mesh.set('filename', str(here / name))
 
 
-def panda_urdf_text(fixed_fingers=True, finger_position=FINGER_HOLD):
-    """URDF text of the fixed-base Panda (see :func:`panda_tree`).
+def weld_joint(joint, value):
+    """Turn a revolute or prismatic ``<joint>`` into a fixed one at position ``value``.
 
-    :param fixed_fingers: weld both finger joints at ``finger_position``
-    :param finger_position: finger opening per finger, m
+    :param joint: the ``<joint>`` element (changed in place)
+    :param value: joint position, rad or m
+    """
+    origin = joint.find('origin')
+    if origin is None:
+        origin = ET.SubElement(joint, 'origin', xyz='0 0 0', rpy='0 0 0')
+    axis_el = joint.find('axis')
+    axis = _floats(axis_el.get('xyz')) if axis_el is not None else [1.0, 0.0, 0.0]
+    xyz = np.asarray(_floats(origin.get('xyz')))
+    rot = _rpy_matrix(*_floats(origin.get('rpy')))
+    # The joint axis is in the joint frame, i.e. after the origin's rotation.
+    if joint.get('type') == 'prismatic':
+        xyz = xyz + value * (rot @ np.asarray(axis))
+    else:
+        rot = rot @ _axis_rotation(axis, value)
+        origin.set('rpy', ' '.join(repr(float(v)) for v in _matrix_rpy(rot)))
+    joint.set('type', 'fixed')
+    origin.set('xyz', ' '.join(repr(float(v)) for v in xyz))
+    for tag in ('axis', 'limit', 'mimic', 'dynamics', 'safety_controller', 'calibration'):
+        for el in joint.findall(tag):
+            joint.remove(el)
+
+
+def arm_tree(robot, weld=True):
+    """Parse the robot's arm URDF with absolute mesh paths and its held joints welded.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` or a robot name
+    :param weld: weld the ``held_joints`` at their hold values
+    :returns: the ``<robot>`` element
+    :raises ConfigError: a description joint or held joint is not in the URDF
+    """
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    path = robot.urdf_path()
+    tree = ET.parse(path).getroot()
+    _absolute_meshes(tree, path)
+    joints = {j.get('name'): j for j in tree.iter('joint')}
+    missing = [n for n in list(robot.joints) + list(robot.held_joints) if n not in joints]
+    if missing:
+        raise ConfigError(f'{robot.source}: joints {missing} are not in {path}')
+    if weld:
+        for name, value in robot.held_joints.items():
+            weld_joint(joints[name], value)
+    return tree
+
+
+def robot_urdf_text(robot, arm_mount=None, weld=True):
+    """URDF text of the robot a world loads: the arm, on its base when the robot has one.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` or a robot name
+    :param arm_mount: ``(3,)`` arm base in the base frame, m (identity rotation); default the
+        description's ``arm_mount`` (mobile only)
+    :param weld: weld the held joints
     :returns: URDF XML string with absolute mesh paths (valid on this machine only)
     """
-    return ET.tostring(panda_tree(fixed_fingers, finger_position), encoding='unicode')
-
-
-def mobile_urdf_text(arm_mount=(0.0, 0.0, 0.34), fixed_fingers=True,
-                     finger_position=FINGER_HOLD):
-    """Build the URDF text of the Panda mounted on the base.
-
-    :param arm_mount: ``(3,)`` position of ``panda_link0`` in ``base_link``, m (identity rotation)
-    :param fixed_fingers: weld both finger joints at ``finger_position``
-    :param finger_position: finger opening per finger, m
-    :returns: URDF XML string with absolute mesh paths (valid on this machine only)
-    """
-    base = ET.parse(base_urdf_path()).getroot()
-    panda = panda_tree(fixed_fingers, finger_position)
-    base.set('name', 'tidybot_panda')
-    for child in list(panda):
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    arm = arm_tree(robot, weld)
+    if robot.base is None:
+        return ET.tostring(arm, encoding='unicode')
+    b = robot.base
+    base_path = robot.base_urdf_path()
+    base = ET.parse(base_path).getroot()
+    _absolute_meshes(base, base_path)
+    base.set('name', f'{base.get("name", "base")}_{arm.get("name", "arm")}')
+    for child in list(arm):
         base.append(child)
-    joint = ET.SubElement(base, 'joint', name=MOUNT_JOINT, type='fixed')
-    ET.SubElement(joint, 'parent', link='base_link')
-    ET.SubElement(joint, 'child', link='panda_link0')
-    x, y, z = (float(v) for v in arm_mount)
+    joint = ET.SubElement(base, 'joint', name=b.mount_joint, type='fixed')
+    ET.SubElement(joint, 'parent', link=b.link)
+    ET.SubElement(joint, 'child', link=robot.base_link)
+    x, y, z = (float(v) for v in (robot.arm_mount if arm_mount is None else arm_mount))
     ET.SubElement(joint, 'origin', xyz=f'{x!r} {y!r} {z!r}', rpy='0 0 0')
     return ET.tostring(base, encoding='unicode')
+
+
+def swerve_joints(robot, tolerance=1e-3):
+    """Steer and wheel joints of the robot's swerve base, in ``base.wheel_positions`` order.
+
+    A steer joint is a revolute joint about z from ``base.link`` whose origin lies at a wheel
+    position (x, y); its wheel joint is the continuous or revolute joint below it.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` with a base
+    :param tolerance: largest xy mismatch, m
+    :returns: ``(steer names, wheel names)`` tuples
+    :raises ConfigError: a wheel position without a matching steer and wheel joint
+    """
+    b = robot.base
+    tree = ET.parse(robot.base_urdf_path()).getroot()
+    joints = list(tree.iter('joint'))
+    steer, wheel = [], []
+    for pos in b.wheel_positions:
+        found = None
+        for j in joints:
+            axis = j.find('axis')
+            if (j.get('type') != 'revolute' or j.find('parent').get('link') != b.link
+                    or axis is None or not np.allclose(_floats(axis.get('xyz')), [0, 0, 1])):
+                continue
+            o = j.find('origin')
+            xy = _floats(o.get('xyz') if o is not None else '')[:2]
+            if np.hypot(xy[0] - pos[0], xy[1] - pos[1]) <= tolerance:
+                found = j
+                break
+        below = [j for j in joints if found is not None and j.get('type') in (
+            'continuous', 'revolute') and j.find('parent').get('link') ==
+            found.find('child').get('link')]
+        if found is None or len(below) != 1:
+            raise ConfigError(f'{robot.source}: no steer joint with one wheel joint below it at '
+                              f'wheel position {list(pos)} in {robot.base_urdf_path()}')
+        steer.append(found.get('name'))
+        wheel.append(below[0].get('name'))
+    return tuple(steer), tuple(wheel)
+
+
+def panda_urdf_text():
+    """Deprecated: ``robot_urdf_text('fixed')``."""
+    return robot_urdf_text('fixed')
+
+
+def mobile_urdf_text(arm_mount=None):
+    """Deprecated: ``robot_urdf_text('mobile', arm_mount)``.
+
+    :param arm_mount: ``(3,)`` arm base in the base frame, m
+    """
+    return robot_urdf_text('mobile', arm_mount)
 
 
 def write_temp_urdf(text, prefix='hmppi_'):

@@ -4,7 +4,7 @@ The loop is what the sim node does every tick: read the joint state, compute a t
 simulator's model (gravity and Coriolis compensation plus a little joint damping), and step;
 on the mobile robot the base follows a twist that changes every second, so the wheels re-steer.
 
-Run ``python -m hmppi_ros.sim.bench`` for both robots. Timings on a shared machine are noisy:
+Run ``python -m hmppi_ros.sim.bench`` for every robot description (``--robot NAME`` for one). Timings on a shared machine are noisy:
 the figure is the best of a few repeats, with the median beside it, in wall time and in this
 process's CPU time (which leaves out the time other processes held the core: the capacity of
 one free core).
@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from ..core.config import SimConfig
+from ..core.description import robot_names
 from .world import World
 
 TWISTS = ((0.3, 0.0, 0.0), (0.0, 0.2, 0.5), (-0.2, 0.1, -0.3), (0.0, 0.0, 0.0))
@@ -25,7 +26,7 @@ TWISTS = ((0.3, 0.0, 0.0), (0.0, 0.2, 0.5), (-0.2, 0.1, -0.3), (0.0, 0.0, 0.0))
 def realtime_factor(robot='mobile', seconds=1.0, repeats=3, damping=2.0):
     """Measure sim seconds per wall second of the full per-step loop.
 
-    :param robot: ``fixed`` or ``mobile``
+    :param robot: robot description name (``fixed``, ``mobile``, ``iiwa``, ...)
     :param seconds: simulated time per repeat, s
     :param repeats: number of timed repeats (the world is reset between them)
     :param damping: joint damping added to the compensation torque, N*m*s/rad
@@ -58,16 +59,17 @@ def realtime_factor(robot='mobile', seconds=1.0, repeats=3, damping=2.0):
 
 
 def main(argv=None):
-    """Print the real-time factor of both worlds as JSON lines.
+    """Print the real-time factor of the worlds as JSON lines.
 
     :param argv: command-line arguments (default ``sys.argv[1:]``)
     """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=4.0, help='sim time per repeat, s')
     parser.add_argument('--repeats', type=int, default=3)
-    parser.add_argument('--robot', choices=('fixed', 'mobile', 'both'), default='both')
+    parser.add_argument('--robot', choices=robot_names() + ['both', 'all'], default='all',
+                        help='one robot description; both: fixed and mobile; all: every one')
     args = parser.parse_args(argv)
-    robots = ('fixed', 'mobile') if args.robot == 'both' else (args.robot,)
+    robots = {'both': ('fixed', 'mobile'), 'all': robot_names()}.get(args.robot, (args.robot,))
     for robot in robots:
         print(json.dumps(realtime_factor(robot, args.seconds, args.repeats)))
 

@@ -1,12 +1,15 @@
 """The simulator's own rigid-body model behind core's ``DynamicsModel`` interface.
 
-A private PyBullet DIRECT client holds the same fixed-base pybullet_data Panda as the world
-(same file, same default flags: inertias recomputed from the collision meshes, never
-``URDF_USE_INERTIA_FROM_FILE``) under the same gravity, so the controller's computed torque uses
-exactly the model the simulator integrates. PyBullet's dynamics calls want all 9 movable joints;
-the fingers are held in the world, so they enter at their hold position with zero velocity and
-acceleration, and the 7x7 arm block of the 9x9 mass matrix is the arm's exact mass matrix (the
-fingers ride rigidly on the hand).
+A private PyBullet DIRECT client holds the robot description's arm URDF on a fixed base (the
+same file as the world, same default flags: inertias recomputed from the collision shapes,
+never ``URDF_USE_INERTIA_FROM_FILE``) under the same gravity, so the controller's computed
+torque uses exactly the model the simulator integrates.
+
+PyBullet's dynamics calls want a value for every movable joint of the URDF. The description's
+``held_joints`` (the Panda's fingers) are welded in the world, so here they enter at their hold
+value with zero velocity and acceleration: the arm block of the full mass matrix is then the
+arm's exact mass matrix (the held links ride rigidly on their parents), and the arm entries of
+the inverse dynamics are the arm's torques. Every other movable joint must be an arm joint.
 
 On the mobile robot this is the fixed-base arm model: base motion is not in it.
 """
@@ -14,101 +17,139 @@ On the mobile robot this is the fixed-base arm model: base motion is not in it.
 import numpy as np
 import pybullet as pb
 
-from .assets import FINGER_HOLD, FINGER_JOINTS, panda_urdf_path
-
-ARM_JOINTS = tuple(f'panda_joint{i}' for i in range(1, 8))
-HAND_LINK = 'panda_hand'
+from ..core.description import ConfigError, load_robot
 
 
 class PyBulletDynamics:
-    """``M(q)`` and ``C(q, qd) qd + g(q)`` of the Panda arm from PyBullet.
+    """``M(q)`` and ``C(q, qd) qd + g(q)`` of a robot description's arm from PyBullet.
 
-    :param gravity: gravity magnitude, m/s^2 (acts along -z of ``panda_link0``)
-    :param finger_position: finger joint positions used in the 9-vectors, m
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` or a robot name
+    :param gravity: gravity magnitude, m/s^2 (acts along -z of the arm's ``base_link``)
+    :raises ConfigError: the URDF has a movable joint that is neither an arm joint nor held
     """
 
-    def __init__(self, gravity=9.81, finger_position=FINGER_HOLD):
+    def __init__(self, robot='fixed', gravity=9.81):
+        self.robot = load_robot(robot) if isinstance(robot, str) else robot
+        r = self.robot
         self._cid = pb.connect(pb.DIRECT)
         cid = self._cid
         pb.setGravity(0.0, 0.0, -float(gravity), physicsClientId=cid)
         self.gravity = float(gravity)
-        self._body = pb.loadURDF(str(panda_urdf_path()), useFixedBase=True,
-                                 physicsClientId=cid)
-        index = {}
+        self._body = pb.loadURDF(str(r.urdf_path()), useFixedBase=True, physicsClientId=cid)
+        movable = []
         link_index = {}
         for j in range(pb.getNumJoints(self._body, physicsClientId=cid)):
             info = pb.getJointInfo(self._body, j, physicsClientId=cid)
-            index[info[1].decode()] = (j, info[2])
             link_index[info[12].decode()] = j
-        # Dynamics calls index the movable joints in joint order: arm 0..6, fingers 7, 8.
-        movable = [name for name, (j, kind) in sorted(index.items(), key=lambda kv: kv[1][0])
-                   if kind != pb.JOINT_FIXED]
-        if movable != list(ARM_JOINTS + FINGER_JOINTS):
-            raise RuntimeError(f'unexpected Panda joints {movable}')
-        self._hand = link_index[HAND_LINK]
-        self._fingers = [float(finger_position)] * 2
-        self._zeros9 = [0.0] * 9
+            if info[2] != pb.JOINT_FIXED:
+                movable.append(info[1].decode())
+        extra = [n for n in movable if n not in r.joints and n not in r.held_joints]
+        if extra or any(n not in movable for n in r.joints):
+            raise ConfigError(f'{r.source}: movable URDF joints {movable} must be the arm '
+                              f'joints {list(r.joints)} plus held_joints {list(r.held_joints)}')
+        n = r.n_joints
+        self.n_joints = n
+        self._n_dof = len(movable)
+        # Dynamics calls index the movable joints in URDF order; the arm's positions in it.
+        self._arm = [movable.index(name) for name in r.joints]
+        self._contiguous = self._arm == list(range(n))
+        self._held = [float(r.held_joints[m]) for m in movable if m not in r.joints]
+        self._full_q = [float(r.held_joints.get(m, 0.0)) for m in movable]
+        self._zeros = [0.0] * self._n_dof
+        self._tail_zeros = [0.0] * (self._n_dof - n)
+        self._ee = link_index[r.ee_link] if r.ee_link in link_index else -1
+        self._idx = np.asarray(self._arm)
 
-    def _q9(self, q):
-        return [float(v) for v in q] + self._fingers
+    def _qf(self, q):
+        """Full joint vector: arm positions, held joints at their hold values."""
+        if self._contiguous:
+            return [float(v) for v in q] + self._held
+        out = list(self._full_q)
+        for i, v in zip(self._arm, q):
+            out[i] = float(v)
+        return out
 
-    @staticmethod
-    def _v9(v):
-        return [float(x) for x in v] + [0.0, 0.0]
+    def _vf(self, v):
+        """Full velocity or acceleration vector: held joints zero."""
+        if self._contiguous:
+            return [float(x) for x in v] + self._tail_zeros
+        out = list(self._zeros)
+        for i, x in zip(self._arm, v):
+            out[i] = float(x)
+        return out
+
+    def _arm_part(self, tau):
+        return np.asarray(tau[:self.n_joints]) if self._contiguous else np.asarray(tau)[self._idx]
 
     def mass_matrix(self, q):
         """Return the joint-space mass matrix.
 
-        :param q: ``(7,)`` joint positions, rad
-        :returns: ``(7, 7)`` kg*m^2
+        :param q: ``(n,)`` arm joint positions, rad
+        :returns: ``(n, n)`` kg*m^2
         """
-        m = pb.calculateMassMatrix(self._body, self._q9(q), physicsClientId=self._cid)
-        return np.asarray(m)[:7, :7]
+        m = np.asarray(pb.calculateMassMatrix(self._body, self._qf(q), physicsClientId=self._cid))
+        if self._contiguous:
+            return m[:self.n_joints, :self.n_joints]
+        return m[np.ix_(self._idx, self._idx)]
 
     def bias(self, q, qd):
         """Return ``C(q, qd) qd + g(q)``.
 
-        :param q: ``(7,)`` joint positions, rad
-        :param qd: ``(7,)`` joint velocities, rad/s
-        :returns: ``(7,)`` N*m
+        :param q: ``(n,)`` joint positions, rad
+        :param qd: ``(n,)`` joint velocities, rad/s
+        :returns: ``(n,)`` N*m
         """
-        tau = pb.calculateInverseDynamics(self._body, self._q9(q), self._v9(qd), self._zeros9,
+        tau = pb.calculateInverseDynamics(self._body, self._qf(q), self._vf(qd), self._zeros,
                                           physicsClientId=self._cid)
-        return np.asarray(tau[:7])
+        return self._arm_part(tau)
 
     def inverse_dynamics(self, q, qd, qdd):
         """Return ``M qdd + C qd + g`` in one call.
 
-        :param q: ``(7,)`` rad
-        :param qd: ``(7,)`` rad/s
-        :param qdd: ``(7,)`` rad/s^2
-        :returns: ``(7,)`` N*m
+        :param q: ``(n,)`` rad
+        :param qd: ``(n,)`` rad/s
+        :param qdd: ``(n,)`` rad/s^2
+        :returns: ``(n,)`` N*m
         """
-        tau = pb.calculateInverseDynamics(self._body, self._q9(q), self._v9(qd), self._v9(qdd),
+        tau = pb.calculateInverseDynamics(self._body, self._qf(q), self._vf(qd), self._vf(qdd),
                                           physicsClientId=self._cid)
-        return np.asarray(tau[:7])
+        return self._arm_part(tau)
 
     def gravity_torque(self, q):
         """Return ``g(q)``.
 
-        :param q: ``(7,)`` rad
-        :returns: ``(7,)`` N*m
+        :param q: ``(n,)`` rad
+        :returns: ``(n,)`` N*m
         """
-        return self.bias(q, np.zeros(7))
+        return self.bias(q, np.zeros(self.n_joints))
 
-    def hand_jacobian(self, q):
-        """Geometric Jacobian of the ``panda_hand`` frame origin, in ``panda_link0`` axes.
+    def ee_jacobian(self, q):
+        """Geometric Jacobian of the ``ee_link`` frame origin, in the arm base frame's axes.
 
         PyBullet 3.2.7 takes ``localPosition`` in the link (URDF) frame, whatever its docs say
         about the centre of mass: ``[0, 0, 0]`` matches finite differences of the link frame
         origin (checked), which is also where the world applies link wrenches.
 
-        :param q: ``(7,)`` rad
-        :returns: ``(J_linear (3, 7), J_angular (3, 7))``
+        :param q: ``(n,)`` rad
+        :returns: ``(J_linear (3, n), J_angular (3, n))``
         """
-        lin, ang = pb.calculateJacobian(self._body, self._hand, [0.0, 0.0, 0.0], self._q9(q),
-                                        self._zeros9, self._zeros9, physicsClientId=self._cid)
-        return np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]
+        lin, ang = pb.calculateJacobian(self._body, self._ee, [0.0, 0.0, 0.0], self._qf(q),
+                                        self._zeros, self._zeros, physicsClientId=self._cid)
+        return np.asarray(lin)[:, self._idx], np.asarray(ang)[:, self._idx]
+
+    #: The Jacobian of the hand (``ee_link``), the name the force controller uses.
+    hand_jacobian = ee_jacobian
+
+    def link_masses(self):
+        """Masses of the links below ``base_link`` in URDF order, as PyBullet loaded them, kg.
+
+        :returns: ``{link: mass}``
+        """
+        out = {}
+        for j in range(pb.getNumJoints(self._body, physicsClientId=self._cid)):
+            name = pb.getJointInfo(self._body, j, physicsClientId=self._cid)[12].decode()
+            out[name] = pb.getDynamicsInfo(self._body, j, physicsClientId=self._cid)[0]
+        return out
 
     def close(self):
         """Disconnect the private PyBullet client (idempotent)."""

@@ -15,26 +15,50 @@ A wheel whose contact speed is below ``min_speed`` keeps its previous steer angl
 instead of snapping to the direction of a command too small to drive.
 
 Pure numpy; the world feeds the steer angles to position control and the speeds to velocity
-control.
+control. The geometry (wheel positions, radius, twist limits) comes from the robot
+description's base (:class:`Swerve` binds it); nothing here knows a particular base.
 """
 
 import math
 
 import numpy as np
 
-WHEEL_NAMES = ('fl', 'fr', 'rl', 'rr')
-# Steer-axis positions (x, y) in base_link, m: TidyBot++'s 0.38 x 0.34 m rectangle.
-WHEEL_POSITIONS = np.array([[0.19, 0.17], [0.19, -0.17], [-0.19, 0.17], [-0.19, -0.17]])
-WHEEL_RADIUS = 0.05
-# TidyBot++ real-robot limits vx, vy (m/s), w (rad/s).
-BASE_MAX_VELOCITY = np.array([0.5, 0.5, 1.57])
 HALF_PI = 0.5 * math.pi
-# Largest steer angle the map uses, rad: inside the URDF's +-1.7 rad steer-joint limit, and
-# wide enough for a hysteresis band of 0.08 rad past +-pi/2.
+# Largest steer angle the map uses, rad: wide enough for a hysteresis band of 0.08 rad past
+# +-pi/2; the world checks that the base URDF's steer joints allow it.
 STEER_LIMIT = 1.65
 
 
-def clip_twist(twist, limits=BASE_MAX_VELOCITY):
+class Swerve:
+    """The twist <-> wheel maps of one base description.
+
+    :param base: :class:`~hmppi_ros.core.description.BaseDescription`
+    """
+
+    def __init__(self, base):
+        self.positions = np.asarray(base.wheel_positions, dtype=float)   # (W, 2) m
+        self.radius = float(base.wheel_radius)                          # m
+        self.max_velocity = np.asarray(base.max_velocity, dtype=float)  # vx, vy, w
+
+    @property
+    def n_wheels(self):
+        """Number of wheels W."""
+        return len(self.positions)
+
+    def clip_twist(self, twist):
+        """:func:`clip_twist` to the base limits."""
+        return clip_twist(twist, self.max_velocity)
+
+    def twist_to_wheels(self, twist, previous_steer=None, min_speed=1e-4):
+        """:func:`twist_to_wheels` with this base's geometry."""
+        return twist_to_wheels(twist, previous_steer, self.positions, self.radius, min_speed)
+
+    def wheels_to_twist(self, steer, speed):
+        """:func:`wheels_to_twist` with this base's geometry."""
+        return wheels_to_twist(steer, speed, self.positions, self.radius)
+
+
+def clip_twist(twist, limits):
     """Clip a base twist per component to the base limits.
 
     :param twist: ``(3,)`` ``vx, vy, w`` in the base frame (m/s, m/s, rad/s)
@@ -50,29 +74,28 @@ def clip_twist(twist, limits=BASE_MAX_VELOCITY):
     return out, bool(np.any(out != t))
 
 
-def wheel_velocities(twist, positions=WHEEL_POSITIONS):
+def wheel_velocities(twist, positions):
     """Ground velocity of each wheel's contact point in the base frame.
 
     :param twist: ``(3,)`` ``vx, vy, w``
-    :param positions: ``(4, 2)`` steer-axis positions, m
-    :returns: ``(4, 2)`` velocities, m/s
+    :param positions: ``(W, 2)`` steer-axis positions, m
+    :returns: ``(W, 2)`` velocities, m/s
     """
     vx, vy, w = (float(v) for v in twist)
     p = np.asarray(positions, dtype=float)
     return np.stack([vx - w * p[:, 1], vy + w * p[:, 0]], axis=1)
 
 
-def twist_to_wheels(twist, previous_steer=None, positions=WHEEL_POSITIONS,
-                    radius=WHEEL_RADIUS, min_speed=1e-4):
+def twist_to_wheels(twist, previous_steer, positions, radius, min_speed=1e-4):
     """Map a base twist to per-wheel steer angles and wheel speeds.
 
     :param twist: ``(3,)`` ``vx, vy, w`` in the base frame (not clipped here)
-    :param previous_steer: ``(4,)`` current steer targets, rad: standing wheels keep them and
+    :param previous_steer: ``(W,)`` current steer targets, rad: standing wheels keep them and
         moving wheels take the equivalent angle nearest them; None means 0
-    :param positions: ``(4, 2)`` steer-axis positions, m
+    :param positions: ``(W, 2)`` steer-axis positions, m
     :param radius: wheel radius, m
     :param min_speed: contact speed below which a wheel keeps its steer angle and stops, m/s
-    :returns: ``(steer (4,) rad in [-STEER_LIMIT, STEER_LIMIT], speed (4,) rad/s)``
+    :returns: ``(steer (W,) rad in [-STEER_LIMIT, STEER_LIMIT], speed (W,) rad/s)``
     """
     v = wheel_velocities(twist, positions)
     mag = np.hypot(v[:, 0], v[:, 1])
@@ -100,19 +123,19 @@ def alignment_scale(steer, steer_target):
     ``cos`` of the steer error, floored at 0: a wheel 90 degrees off would only push the base
     sideways, so it waits until it faces the right way (standard swerve practice).
 
-    :param steer: ``(4,)`` measured steer angles, rad
-    :param steer_target: ``(4,)`` commanded steer angles, rad
-    :returns: ``(4,)`` factors in [0, 1]
+    :param steer: ``(W,)`` measured steer angles, rad
+    :param steer_target: ``(W,)`` commanded steer angles, rad
+    :returns: ``(W,)`` factors in [0, 1]
     """
     return np.maximum(np.cos(np.asarray(steer) - np.asarray(steer_target)), 0.0)
 
 
-def wheels_to_twist(steer, speed, positions=WHEEL_POSITIONS, radius=WHEEL_RADIUS):
+def wheels_to_twist(steer, speed, positions, radius):
     """Least-squares base twist from wheel steer angles and speeds (odometry).
 
-    :param steer: ``(4,)`` steer angles, rad
-    :param speed: ``(4,)`` wheel speeds, rad/s
-    :param positions: ``(4, 2)`` steer-axis positions, m
+    :param steer: ``(W,)`` steer angles, rad
+    :param speed: ``(W,)`` wheel speeds, rad/s
+    :param positions: ``(W, 2)`` steer-axis positions, m
     :param radius: wheel radius, m
     :returns: ``(3,)`` ``vx, vy, w`` in the base frame
     """

@@ -1,21 +1,24 @@
-"""The PyBullet world: a torque-controlled Franka Panda, fixed or on a four-wheel swerve base.
+"""The PyBullet world: a torque-controlled arm from a robot description, fixed or on a base.
 
-One interface for both robots (docs/ARCHITECTURE.md, "Simulation")::
+One interface for every robot description (``cfg.robot``: ``fixed``, ``mobile``, ``iiwa``, ...;
+docs/ARCHITECTURE.md, "Simulation")::
 
     world = World(cfg)                        # DIRECT unless cfg.gui and a display exists
-    world.step(tau (7,), base_twist (3,)|None)
+    world.step(tau (n,), base_twist (3,)|None)
     world.state() -> RobotState; world.ee_pose() -> (pos (3,), quat_xyzw (4,))
 
-Torque control as DESIGN §4 asks: the default joint motors are disabled once (VELOCITY_CONTROL
-with zero force), TORQUE_CONTROL is applied every step (it lasts one step), torques are clipped
-to the Franka limits here because PyBullet enforces none, and the fingers are welded open
-(fixed joints at 0.04 m, :mod:`~hmppi_ros.sim.assets`), which is exactly the fingers-held case
-the 9-DoF dynamics model computes.
+with ``n`` the description's arm joints. Torque control as DESIGN §4 asks: the default joint
+motors are disabled once (VELOCITY_CONTROL with zero force), TORQUE_CONTROL is applied every
+step (it lasts one step), torques are clipped to the description's ``tau_max`` here because
+PyBullet enforces none, and the description's ``held_joints`` are welded (the Panda's fingers
+open at 0.04 m, :mod:`~hmppi_ros.sim.assets`), which is exactly the held case the dynamics
+model computes.
 
-Frames: on the fixed base ``panda_link0`` is the world origin. On the mobile robot ``base_link``
-lies on the ground at the base centre, starting at ``initial_base`` (origin, facing +x), and
-``panda_link0`` sits at ``arm_mount`` in it, so the hand pose is eq. 7's
-``T_base^w T_mount FK(q)`` (core ``PandaKinematics(arm_mount=...)``).
+Frames: on a fixed base the description's ``base_link`` is the world origin. On a mobile robot
+the base's ``link`` lies on the ground at the base centre, starting at ``initial_base`` (origin,
+facing +x), and the arm's ``base_link`` sits at ``arm_mount`` in it, so the hand pose is eq. 7's
+``T_base^w T_mount FK(q)`` (core ``ArmKinematics(robot)``). The base is a swerve base: its
+steer and wheel joints are found in its URDF at the description's wheel positions.
 
 PyBullet reports a free base by its centre-of-mass frame; :meth:`World.base_pose` converts to
 the ``base_link`` frame, which is what ``state().base`` and odometry use.
@@ -30,16 +33,14 @@ import pybullet as pb
 import pybullet_data
 
 from . import wheels as wh
-from .assets import mobile_urdf_text, panda_urdf_text, write_temp_urdf
-from .dynamics import ARM_JOINTS, HAND_LINK, PyBulletDynamics
+from .assets import robot_urdf_text, swerve_joints, write_temp_urdf
+from .dynamics import PyBulletDynamics
 from .wrench import WrenchSchedule
-from ..core.config import SimConfig, TAU_MAX
+from ..core.config import complete, ConfigError, SimConfig
 from ..core.types import RobotState
 
 log = logging.getLogger(__name__)
 
-STEER_JOINTS = tuple(f'steer_{n}_joint' for n in wh.WHEEL_NAMES)
-WHEEL_JOINTS = tuple(f'wheel_{n}_joint' for n in wh.WHEEL_NAMES)
 # Base drive settings that track the commanded twist (DESIGN §6): a soft steer servo and a wheel
 # velocity motor far stronger than the friction limit, so traction, not the motor, limits.
 STEER_GAIN = 0.5
@@ -50,15 +51,13 @@ WHEEL_FORCE = 20.0
 WHEEL_FRICTION = 1.0
 GROUND_FRICTION = 1.0
 # Sequential-impulse iterations. The arm has no constraint rows (torque control, welded
-# fingers); only the wheel contacts and servos use the solver, and 10 iterations track the
+# held joints); only the wheel contacts and servos use the solver, and 10 iterations track the
 # base commands as well as PyBullet's 50 while cutting the mobile step by about a quarter.
 SOLVER_ITERATIONS = 10
 STEER_INERTIA = [5e-4, 5e-4, 5e-4]
 
 # Steer error below which a wheel counts as facing its target, rad (cos = 0.99995).
 ALIGNED_TOLERANCE = 0.01
-
-_TAU_LIST = [float(v) for v in TAU_MAX]
 
 
 def display_available():
@@ -71,15 +70,21 @@ def _yaw_quat(yaw):
 
 
 class World:
-    """A Panda under torque control in PyBullet, fixed or mobile.
+    """A robot description's arm under torque control in PyBullet, fixed or mobile.
 
-    :param cfg: :class:`~hmppi_ros.core.config.SimConfig`; default config if None
+    :param cfg: :class:`~hmppi_ros.core.config.SimConfig`; default config if None. Fields left
+        empty (``initial_q``, ``arm_mount``, ``push.link``) are filled from the robot
+        description (:func:`~hmppi_ros.core.config.complete`).
+    :raises ConfigError: an unknown robot, or a description that does not match its URDF
     """
 
     def __init__(self, cfg=None):
         self.cfg = cfg if cfg is not None else SimConfig()
         cfg = self.cfg
-        self.mobile = cfg.robot == 'mobile'
+        self.robot = complete(cfg, 'SimConfig')
+        self.mobile = self.robot.mobile
+        self.n_joints = self.robot.n_joints
+        self._tau_list = [float(v) for v in self.robot.tau_max]
         # Copies: reset() restores what the world was built with, whatever cfg becomes.
         self._q0 = [float(v) for v in cfg.initial_q]
         self._base0 = [float(v) for v in cfg.initial_base]
@@ -122,11 +127,10 @@ class World:
     # Loading.
 
     def _load_robot(self):
-        if self.mobile:
-            text = mobile_urdf_text(self.cfg.arm_mount)
-        else:
-            text = panda_urdf_text()
-        path = write_temp_urdf(text, prefix=f'hmppi_{self.cfg.robot}_')
+        text = robot_urdf_text(self.robot, self.cfg.arm_mount)
+        #: The URDF text loaded (absolute mesh paths: valid on this machine only).
+        self.urdf_text = text
+        path = write_temp_urdf(text, prefix=f'hmppi_{self.robot.name}_')
         try:
             # Default flags: PyBullet recomputes the inertias from the collision meshes
             # (never URDF_USE_INERTIA_FROM_FILE, DESIGN §4), as the dynamics model does.
@@ -148,11 +152,25 @@ class World:
             self._link_index[link] = j
         self._link_names = names
         self._joint_index = joints
-        self._arm = [joints[n] for n in ARM_JOINTS]
-        self._hand = self._link_index[HAND_LINK]
+        r = self.robot
+        missing = [n for n in r.joints if n not in joints] + [
+            n for n in (r.ee_link, r.ft_link) if n not in self._link_index]
+        if missing:
+            raise ConfigError(f'{r.source}: {missing} not in the loaded URDF')
+        self._arm = [joints[n] for n in r.joints]
+        self._hand = self._link_index[r.ee_link]
+        self._ft = self._link_index[r.ft_link]
         if self.mobile:
-            self._steer = [joints[n] for n in STEER_JOINTS]
-            self._wheel = [joints[n] for n in WHEEL_JOINTS]
+            self._swerve = wh.Swerve(r.base)
+            steer, wheel = swerve_joints(r)
+            self._steer = [joints[n] for n in steer]
+            self._wheel = [joints[n] for n in wheel]
+            for j in self._steer:
+                info = pb.getJointInfo(self.body, j, physicsClientId=cid)
+                if info[8] < info[9] and (info[8] > -wh.STEER_LIMIT or info[9] < wh.STEER_LIMIT):
+                    raise ConfigError(f'{r.base.urdf}: steer joint {info[1].decode()} limits '
+                                      f'[{info[8]}, {info[9]}] must include '
+                                      f'+-{wh.STEER_LIMIT} rad')
 
     def _set_damping(self):
         """Apply the configured damping; PyBullet's own default (0.04) would slow motion ~7 %/s."""
@@ -179,22 +197,23 @@ class World:
         cid = self._cid
         body = self.body
         # Disable the default velocity motors once, else they fight every torque command.
-        pb.setJointMotorControlArray(body, self._arm, pb.VELOCITY_CONTROL, forces=[0.0] * 7,
-                                     physicsClientId=cid)
+        pb.setJointMotorControlArray(body, self._arm, pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * self.n_joints, physicsClientId=cid)
         if self.mobile:
+            w = len(self._steer)
             self._twist = np.zeros(3)
             self._twist_in = None
-            self._steer_target = np.zeros(4)
-            self._wheel_speed = np.zeros(4)
+            self._steer_target = np.zeros(w)
+            self._wheel_speed = np.zeros(w)
             self._aligned = True
             self._send_steer()
-            self._send_wheels(np.zeros(4))
+            self._send_wheels(np.zeros(w))
 
     def _reset_counters(self):
         self._steps = 0
-        self._applied = [0.0] * 7
+        self._applied = [0.0] * self.n_joints
         self.clip_count = 0
-        self.clip_counts = np.zeros(7, dtype=int)
+        self.clip_counts = np.zeros(self.n_joints, dtype=int)
         self.twist_clip_count = 0
 
     # ---------------------------------------------------------------------------------------
@@ -212,7 +231,7 @@ class World:
 
     @property
     def applied_torque(self):
-        """Torques applied on the last step, after clipping, ``(7,)`` N*m."""
+        """Torques applied on the last step, after clipping, ``(n,)`` N*m."""
         return np.array(self._applied)
 
     @property
@@ -222,8 +241,23 @@ class World:
 
     @property
     def joint_names(self):
-        """The arm joint names ``panda_joint1..7``."""
-        return list(ARM_JOINTS)
+        """The arm joint names, in the robot description's order."""
+        return list(self.robot.joints)
+
+    @property
+    def tau_max(self):
+        """Torque limits the world clips to, ``(n,)`` N*m (the description's)."""
+        return np.array(self._tau_list)
+
+    @property
+    def ee_link(self):
+        """Name of the end-effector link (goals, ``ee_pose``)."""
+        return self.robot.ee_link
+
+    @property
+    def ft_link(self):
+        """Name of the wrist force/torque sensor link (the joint into it carries the sensor)."""
+        return self.robot.ft_link
 
     @property
     def client_id(self):
@@ -236,11 +270,11 @@ class World:
     def step(self, tau, base_twist=None):
         """Advance one physics step of ``dt`` under joint torques.
 
-        :param tau: ``(7,)`` arm joint torques, N*m; clipped to the Franka limits
+        :param tau: ``(n,)`` arm joint torques, N*m; clipped to the description's ``tau_max``
         :param base_twist: ``(3,)`` ``vx, vy, w`` in the base frame (mobile only), clipped to
-            0.5 m/s, 0.5 m/s, 1.57 rad/s; None keeps the last commanded twist (ignored on a
+            the base's ``max_velocity``; None keeps the last commanded twist (ignored on a
             fixed base)
-        :raises ValueError: if ``tau`` is not 7 finite numbers or ``base_twist`` not 3 (nothing
+        :raises ValueError: if ``tau`` is not n finite numbers or ``base_twist`` not 3 (nothing
             is applied then)
         """
         # Plain floats: at 1 kHz the numpy call overhead would cost more than the checks.
@@ -251,14 +285,14 @@ class World:
                 t = [float(v) for v in tau]
             except (TypeError, ValueError):
                 t = None
-        if t is None or len(t) != 7:
-            raise ValueError(f'tau must be 7 finite torques, got {tau!r}')
+        if t is None or len(t) != self.n_joints:
+            raise ValueError(f'tau must be {self.n_joints} finite torques, got {tau!r}')
         over = None
-        for i, lim in enumerate(_TAU_LIST):
+        for i, lim in enumerate(self._tau_list):
             v = t[i]
             if not -lim <= v <= lim:  # also catches NaN
                 if not math.isfinite(v):
-                    raise ValueError(f'tau must be 7 finite torques, got {tau!r}')
+                    raise ValueError(f'tau must be {self.n_joints} finite torques, got {tau!r}')
                 t[i] = lim if v > 0 else -lim
                 over = [i] if over is None else over + [i]
         if self.mobile:
@@ -291,13 +325,13 @@ class World:
         """
         if not self.mobile:
             return
-        twist, was_clipped = wh.clip_twist(twist)
+        twist, was_clipped = self._swerve.clip_twist(twist)
         self.twist_clip_count += was_clipped
         self._twist_in = None
         if np.array_equal(twist, self._twist):
             return
         self._twist = twist
-        steer, speed = wh.twist_to_wheels(twist, self._steer_target)
+        steer, speed = self._swerve.twist_to_wheels(twist, self._steer_target)
         if not np.array_equal(steer, self._steer_target):
             self._steer_target = steer
             self._send_steer()
@@ -307,12 +341,14 @@ class World:
     def _send_steer(self):
         pb.setJointMotorControlArray(self.body, self._steer, pb.POSITION_CONTROL,
                                      targetPositions=self._steer_target.tolist(),
-                                     positionGains=[STEER_GAIN] * 4, forces=[STEER_FORCE] * 4,
+                                     positionGains=[STEER_GAIN] * len(self._steer),
+                                     forces=[STEER_FORCE] * len(self._steer),
                                      physicsClientId=self._cid)
 
     def _send_wheels(self, speed):
         pb.setJointMotorControlArray(self.body, self._wheel, pb.VELOCITY_CONTROL,
-                                     targetVelocities=speed.tolist(), forces=[WHEEL_FORCE] * 4,
+                                     targetVelocities=speed.tolist(),
+                                     forces=[WHEEL_FORCE] * len(self._wheel),
                                      physicsClientId=self._cid)
 
     def _align_wheels(self):
@@ -379,7 +415,7 @@ class World:
     def joint_state(self):
         """Arm joint positions and velocities.
 
-        :returns: ``(q (7,), qd (7,))``
+        :returns: ``(q (n,), qd (n,))``
         """
         states = pb.getJointStates(self.body, self._arm, physicsClientId=self._cid)
         return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
@@ -437,7 +473,7 @@ class World:
     def wheel_state(self):
         """Measured steer angles and wheel speeds (mobile only).
 
-        :returns: ``(steer (4,) rad, speed (4,) rad/s)``, order fl, fr, rl, rr
+        :returns: ``(steer (W,) rad, speed (W,) rad/s)``, in ``base.wheel_positions`` order
         """
         cid = self._cid
         steer = pb.getJointStates(self.body, self._steer, physicsClientId=cid)
@@ -446,11 +482,11 @@ class World:
 
     @property
     def wheel_targets(self):
-        """Commanded steer angles and (unscaled) wheel speeds, ``((4,), (4,))`` (mobile)."""
+        """Commanded steer angles and (unscaled) wheel speeds, ``((W,), (W,))`` (mobile)."""
         return self._steer_target.copy(), self._wheel_speed.copy()
 
     def ee_pose(self):
-        """The ``panda_hand`` frame in the world.
+        """The ``ee_link`` frame in the world.
 
         :returns: ``(pos (3,), quat_xyzw (4,))``
         """
@@ -481,14 +517,14 @@ class World:
         :returns: :class:`~hmppi_ros.sim.dynamics.PyBulletDynamics`
         """
         if self._dynamics is None:
-            self._dynamics = PyBulletDynamics(gravity=self.cfg.gravity)
+            self._dynamics = PyBulletDynamics(self.robot, gravity=self.cfg.gravity)
         return self._dynamics
 
     def hold_torque(self, damping=None):
         """Torque that holds the arm where it is: ``C qd + g - damping * qd``.
 
         :param damping: joint damping, N*m*s/rad; default ``cfg.hold_damping``
-        :returns: ``(7,)`` N*m (not clipped; :meth:`step` clips)
+        :returns: ``(n,)`` N*m (not clipped; :meth:`step` clips)
         """
         d = self.cfg.hold_damping if damping is None else float(damping)
         q, qd = self.joint_state()
@@ -540,7 +576,7 @@ class World:
                 c, s = math.cos(base[2]), math.sin(base[2])
                 target = [base[0] + 0.25 * c, base[1] + 0.25 * s, 0.45]
             else:
-                target = [0.3, 0.0, 0.35]
+                target = [0.35 * self.robot.reach, 0.0, self.robot.shoulder_height]
         if distance is None:
             distance = 2.2 if self.mobile else 1.6
         view = pb.computeViewMatrixFromYawPitchRoll(list(map(float, target)), float(distance),
