@@ -7,8 +7,14 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
 
-from hmppi_ros.ros import msgs
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.core.types import Reference
+from hmppi_ros.ros import msgs
+
+PANDA = load_robot('fixed')
+MOBILE = load_robot('mobile')
+IIWA = load_robot('iiwa')
+JOINTS = list(PANDA.joints)
 
 
 def test_stamp_round_trip():
@@ -50,27 +56,36 @@ def test_joint_state_round_trip_and_reorder():
     q = np.arange(7) * 0.1
     qd = -np.arange(7) * 0.01
     tau = np.arange(7) * 1.0
-    m = msgs.joint_state(msgs.to_stamp(2.5), q, qd, tau)
-    assert list(m.name) == msgs.ARM_JOINTS
+    m = msgs.joint_state(msgs.to_stamp(2.5), q, qd, tau, JOINTS)
+    assert list(m.name) == JOINTS
     assert len(m.position) == len(m.velocity) == len(m.effort) == 7
-    q2, qd2, tau2 = msgs.joint_state_arrays(m)
+    q2, qd2, tau2 = msgs.joint_state_arrays(m, JOINTS)
     np.testing.assert_allclose(q2, q)
     np.testing.assert_allclose(qd2, qd)
     np.testing.assert_allclose(tau2, tau)
     # A driver may publish extra joints in any order: match by name.
-    m.name = ['panda_finger_joint1'] + list(reversed(msgs.ARM_JOINTS))
+    m.name = ['extra_joint'] + list(reversed(JOINTS))
     m.position = [9.0] + list(reversed(q.tolist()))
     m.velocity = []
     m.effort = []
-    q3, qd3, _ = msgs.joint_state_arrays(m)
+    q3, qd3, _ = msgs.joint_state_arrays(m, JOINTS)
     np.testing.assert_allclose(q3, q)
     np.testing.assert_allclose(qd3, 0.0)
-    st = msgs.robot_state(m)
+    st = msgs.robot_state(m, names=JOINTS)
     assert st.time == pytest.approx(2.5) and st.base is None
-    m.name = msgs.ARM_JOINTS[:6]
+    # No names: every joint, in the message's order.
+    np.testing.assert_allclose(msgs.joint_state_arrays(m)[0], [9.0] + list(reversed(q)))
+    m.name = JOINTS[:6]
     m.position = q[:6].tolist()
+    with pytest.raises(ValueError, match=r"lacks \['panda_joint7'\]"):
+        msgs.joint_state_arrays(m, JOINTS)
+
+
+def test_joint_state_carries_the_robots_own_names():
+    m = msgs.joint_state(msgs.to_stamp(1.0), np.zeros(7), np.zeros(7), np.zeros(7), IIWA.joints)
+    assert list(m.name) == [f'lbr_iiwa_joint_{i}' for i in range(1, 8)]
     with pytest.raises(ValueError, match='lacks'):
-        msgs.joint_state_arrays(m)
+        msgs.joint_state_arrays(m, JOINTS)
 
 
 def test_pose_and_odometry():
@@ -85,7 +100,8 @@ def test_pose_and_odometry():
     base, vel = msgs.odometry_arrays(o)
     np.testing.assert_allclose(base, [1.0, -2.0, 0.5])
     np.testing.assert_allclose(vel, [0.3, 0.1, -0.2])
-    st = msgs.robot_state(msgs.joint_state(stamp, np.zeros(7), np.zeros(7), np.zeros(7)), o)
+    st = msgs.robot_state(msgs.joint_state(stamp, np.zeros(7), np.zeros(7), np.zeros(7), JOINTS),
+                          o, JOINTS)
     np.testing.assert_allclose(st.base, base)
     np.testing.assert_allclose(msgs.twist_array(msgs.twist([0.1, 0.2, 0.3])), [0.1, 0.2, 0.3])
 
@@ -102,13 +118,13 @@ def test_wrench_arrays():
 
 
 def test_effort_command_validation():
-    np.testing.assert_allclose(msgs.effort_command(msgs.float64_array(np.ones(7))), 1.0)
+    np.testing.assert_allclose(msgs.effort_command(msgs.float64_array(np.ones(7)), 7), 1.0)
     with pytest.raises(ValueError, match='expected 7 torques, got 6'):
-        msgs.effort_command(msgs.float64_array(np.ones(6)))
+        msgs.effort_command(msgs.float64_array(np.ones(6)), 7)
     bad = Float64MultiArray()
     bad.data = [0.0] * 6 + [math.nan]
     with pytest.raises(ValueError, match='non-finite'):
-        msgs.effort_command(bad)
+        msgs.effort_command(bad, 7)
 
 
 def _reference(mobile, t0=3.0, n=5):
@@ -126,17 +142,18 @@ def _reference(mobile, t0=3.0, n=5):
 @pytest.mark.parametrize('mobile', [False, True])
 def test_reference_round_trip(mobile):
     ref = _reference(mobile)
-    m = msgs.reference_to_trajectory(ref)
+    robot = MOBILE if mobile else PANDA
+    m = msgs.reference_to_trajectory(ref, robot.joints, robot.base_joint_names)
     n_joints = 10 if mobile else 7
     assert len(m.joint_names) == n_joints
-    assert m.joint_names[:7] == msgs.ARM_JOINTS
+    assert m.joint_names[:7] == JOINTS
     if mobile:
-        assert m.joint_names[7:] == msgs.BASE_JOINTS
+        assert m.joint_names[7:] == ['base_x', 'base_y', 'base_yaw']
     assert msgs.to_sec(m.header.stamp) == pytest.approx(ref.times[0])
     assert msgs.to_sec(m.points[0].time_from_start) == 0.0
     for pt in m.points:
         assert len(pt.positions) == len(pt.velocities) == len(pt.accelerations) == n_joints
-    back = msgs.trajectory_to_reference(m)
+    back = msgs.trajectory_to_reference(m, robot.joints, robot.base_joint_names)
     np.testing.assert_allclose(back.times, ref.times, atol=1e-9)
     np.testing.assert_allclose(back.q, ref.q)
     np.testing.assert_allclose(back.qd, ref.qd)
@@ -154,22 +171,34 @@ def test_reference_round_trip(mobile):
 
 
 def test_trajectory_validation():
-    m = msgs.reference_to_trajectory(_reference(False))
+    def traj():
+        return msgs.reference_to_trajectory(_reference(False), JOINTS)
+
+    m = traj()
     m.points[2].time_from_start = m.points[1].time_from_start
     with pytest.raises(ValueError, match='increase'):
-        msgs.trajectory_to_reference(m)
-    m = msgs.reference_to_trajectory(_reference(False))
+        msgs.trajectory_to_reference(m, JOINTS)
+    m = traj()
     m.points[1].positions = [0.0] * 6
     with pytest.raises(ValueError, match='6 positions'):
-        msgs.trajectory_to_reference(m)
-    m = msgs.reference_to_trajectory(_reference(False))
+        msgs.trajectory_to_reference(m, JOINTS)
+    m = traj()
     m.joint_names = ['a'] * 7
     with pytest.raises(ValueError, match='lacks'):
-        msgs.trajectory_to_reference(m)
-    m = msgs.reference_to_trajectory(_reference(False))
+        msgs.trajectory_to_reference(m, JOINTS)
+    m = traj()
     m.points = []
     with pytest.raises(ValueError, match='no points'):
-        msgs.trajectory_to_reference(m)
+        msgs.trajectory_to_reference(m, JOINTS)
+    # A mobile reader needs the base joints; another robot's joints are not ours.
+    with pytest.raises(ValueError, match=r"lacks \['base_x', 'base_y', 'base_yaw'\]"):
+        msgs.trajectory_to_reference(traj(), JOINTS, MOBILE.base_joint_names)
+    with pytest.raises(ValueError, match='lbr_iiwa_joint_1'):
+        msgs.trajectory_to_reference(traj(), IIWA.joints)
+    with pytest.raises(ValueError, match='reference has 7 joints, names 6'):
+        msgs.reference_to_trajectory(_reference(False), JOINTS[:6])
+    with pytest.raises(ValueError, match='needs ref.base'):
+        msgs.reference_to_trajectory(_reference(False), JOINTS, MOBILE.base_joint_names)
 
 
 def test_diagnostics_round_trip():

@@ -13,6 +13,7 @@ import pytest
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.ros import validation as v
 from hmppi_ros.tools import faults, soak
 
@@ -44,34 +45,59 @@ def test_stamp_gate_check_commit_and_unstamped():
 # --------------------------------------------------------------------------------------------
 # Reach.
 
-SHOULDER = np.array([0.0, 0.0, v.SHOULDER_HEIGHT_M])
+PANDA = load_robot('fixed')
+MOBILE = load_robot('mobile')
+IIWA = load_robot('iiwa')
+SHOULDER = np.array([0.0, 0.0, PANDA.shoulder_height])
+REACH = PANDA.reach
+FLOOR = 0.1  # the Panda's hand sphere: 0.04 m out along z, 0.06 m radius
+
+
+def test_hand_clearance_and_shoulder_from_the_description():
+    assert v.hand_clearance(PANDA) == pytest.approx(0.1)
+    assert v.min_hand_height(PANDA) == pytest.approx(FLOOR)
+    assert v.hand_clearance(IIWA) == pytest.approx(0.03 + 0.05)  # its flange sphere
+    np.testing.assert_allclose(v.shoulder_position(PANDA), [0.0, 0.0, 0.333])
+    np.testing.assert_allclose(v.shoulder_position(MOBILE), [0.0, 0.0, 0.34 + 0.333])
 
 
 def test_reachable_goals_pass_unchanged():
     for p in ([0.5, 0.2, 0.4], [0.45, -0.1, 0.45], [0.0, 0.3, 1.0], [0.3, 0.0, 0.1]):
-        r = v.reach_check(p)
+        r = v.reach_check(p, PANDA)
         assert r.reachable and r.reason is None and r.shortfall == 0.0, p
         np.testing.assert_array_equal(r.target, p)
 
 
 def test_beyond_reach_goes_to_the_closest_inner_point():
     p = np.array([1.4, 0.0, 0.5])
-    r = v.reach_check(p)
+    r = v.reach_check(p, PANDA)
     assert not r.reachable and 'beyond the arm\'s reach' in r.reason
     d = np.linalg.norm(r.target - SHOULDER)
-    assert d == pytest.approx(v.PANDA_REACH_M - v.REACH_MARGIN_M)
+    assert d == pytest.approx(REACH - v.REACH_MARGIN_M)
     # On the ray from the shoulder, and the shortfall is the distance to the goal.
     u = (p - SHOULDER) / np.linalg.norm(p - SHOULDER)
     np.testing.assert_allclose((r.target - SHOULDER) / d, u, atol=1e-12)
     assert r.shortfall == pytest.approx(np.linalg.norm(p - r.target))
 
 
+def test_reach_follows_the_robot():
+    # Straight up from each robot's own shoulder: in just inside its reach, out just beyond.
+    for robot in (PANDA, IIWA):
+        top = robot.shoulder_height + robot.reach
+        assert v.reach_check([0.0, 0.0, top - 0.005], robot).reachable, robot.name
+        r = v.reach_check([0.0, 0.0, top + 0.005], robot)
+        assert not r.reachable and f'reach of {robot.reach:.3f} m' in r.reason, robot.name
+    # The iiwa's hand clearance is 8 cm: a goal at 9 cm height is fine for it, not the Panda.
+    assert v.reach_check([0.4, 0.0, 0.09], IIWA).reachable
+    assert not v.reach_check([0.4, 0.0, 0.09], PANDA).reachable
+
+
 @pytest.mark.parametrize('p', [[0.5, 0.0, -0.2], [1.5, 0.5, -0.3], [0.0, 0.0, 2.0],
                                [-0.9, 0.4, 0.15], [0.4, 0.1, 0.05]])
 def test_unreachable_target_is_the_closest_point_of_the_shrunk_workspace(p):
-    r = v.reach_check(p)
+    r = v.reach_check(p, PANDA)
     assert not r.reachable
-    rad, z_min = v.PANDA_REACH_M - v.REACH_MARGIN_M, v.MIN_HAND_Z_M + v.REACH_MARGIN_M
+    rad, z_min = REACH - v.REACH_MARGIN_M, FLOOR + v.REACH_MARGIN_M
     assert np.linalg.norm(r.target - SHOULDER) <= rad + 1e-9 and r.target[2] >= z_min - 1e-9
     # No point of the (convex) set is closer to the goal than the target.
     rng = np.random.default_rng(0)
@@ -79,38 +105,38 @@ def test_unreachable_target_is_the_closest_point_of_the_shrunk_workspace(p):
     inside = (np.linalg.norm(pts - SHOULDER, axis=1) <= rad) & (pts[:, 2] >= z_min)
     best = np.linalg.norm(pts[inside] - p, axis=1).min()
     assert r.shortfall <= best + 1e-9
-    if p[2] < v.MIN_HAND_Z_M:
+    if p[2] < FLOOR:
         assert 'touch the floor' in r.reason
 
 
 def test_mobile_reach_is_the_height_band():
-    r = v.reach_check([5.0, -3.0, 0.6], mobile=True)
+    r = v.reach_check([5.0, -3.0, 0.6], MOBILE)
     assert r.reachable  # the base drives there
-    top = 0.34 + v.SHOULDER_HEIGHT_M + v.PANDA_REACH_M
-    r = v.reach_check([1.0, 0.0, 2.0], mobile=True)
+    top = 0.34 + 0.333 + MOBILE.reach
+    r = v.reach_check([1.0, 0.0, 2.0], MOBILE)
     assert not r.reachable and 'above the arm' in r.reason
     assert r.target[2] == pytest.approx(top - v.REACH_MARGIN_M)
     np.testing.assert_allclose(r.target[:2], [1.0, 0.0])
-    r = v.reach_check([1.0, 0.0, 0.05], mobile=True)
+    r = v.reach_check([1.0, 0.0, 0.05], MOBILE)
     assert not r.reachable and 'touch the floor' in r.reason
-    assert r.target[2] == pytest.approx(v.MIN_HAND_Z_M + v.REACH_MARGIN_M)
+    assert r.target[2] == pytest.approx(FLOOR + v.REACH_MARGIN_M)
 
 
-def test_reach_constant_bounds_the_kinematics():
+@pytest.mark.parametrize('name', ['fixed', 'iiwa'])
+def test_description_reach_bounds_the_kinematics(name):
     import torch
 
-    from hmppi_ros.core.config import Q_MAX, Q_MIN
-    from hmppi_ros.core.robot import PandaKinematics
-    kin = PandaKinematics(dtype=torch.float64)
+    from hmppi_ros.core.robot import ArmKinematics
+    robot = load_robot(name)
+    kin = ArmKinematics(robot, dtype=torch.float64)
     g = torch.Generator().manual_seed(1)
-    lo = torch.tensor(Q_MIN, dtype=torch.float64)
-    hi = torch.tensor(Q_MAX, dtype=torch.float64)
-    q = lo + (hi - lo) * torch.rand(50000, 7, generator=g, dtype=torch.float64)
-    q[:, 3] = torch.maximum(q[:, 3], torch.tensor(-0.3, dtype=torch.float64))  # stretched
+    lo = torch.tensor(robot.q_min, dtype=torch.float64)
+    hi = torch.tensor(robot.q_max, dtype=torch.float64)
+    q = lo + (hi - lo) * torch.rand(200000, robot.n_joints, generator=g, dtype=torch.float64)
     pos, _ = kin.forward(q)
-    d = (pos - torch.as_tensor(SHOULDER)).norm(dim=-1)
-    assert float(d.max()) <= v.PANDA_REACH_M
-    assert float(d.max()) > v.PANDA_REACH_M - 0.03  # and it is not a loose bound
+    d = (pos - torch.as_tensor(v.shoulder_position(robot))).norm(dim=-1)
+    assert float(d.max()) <= robot.reach
+    assert float(d.max()) > robot.reach - 0.03  # and it is not a loose bound
 
 
 # --------------------------------------------------------------------------------------------
@@ -141,9 +167,9 @@ def test_log_throttle_per_key():
 
 def test_reason_key_groups_kinds_of_fault():
     k = v.reason_key
-    assert k('expected 7 torques, got 6') == k('expected 7 torques, got 8')
+    assert k('expected 6 torques, got 5') == k('expected 6 torques, got 8')
     assert k('non-finite torque in [0.0, nan]') == k('non-finite torque in [inf, 1.0]')
-    assert k('expected 7 torques, got 6') != k('non-finite torque in [nan]')
+    assert k('expected 6 torques, got 5') != k('non-finite torque in [nan]')
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Bad parameters at start-up name the key; rclpy's behaviour when sim time jumps back.
 
-Each test inits rclpy in a private context (own leased domain 95-101, localhost discovery);
-nothing talks to another process.
+Each test inits rclpy in a private context (own leased domain, HMPPI_TEST_DOMAINS, localhost
+discovery); nothing talks to another process.
 """
 
 import os
@@ -15,6 +15,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from conftest import DOMAIN_RANGE, exclude_ids
 from hmppi_ros.ros import base_node as bn
 from hmppi_ros.ros import msgs
 from hmppi_ros.ros import ros_params
@@ -25,8 +26,7 @@ from hmppi_ros.stack.domain import DomainLease
 @pytest.fixture
 def lease():
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env = os.environ.get('ROS_DOMAIN_ID', '')
-    d = DomainLease(95, 101, exclude=[int(env)] if env.isdigit() else [])
+    d = DomainLease(*DOMAIN_RANGE, exclude=exclude_ids())
     yield d.domain_id
     d.release()
 

@@ -12,9 +12,10 @@ from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
+from conftest import DOMAIN_RANGE
+from hmppi_ros.core import config as c
 from hmppi_ros.ros import ros_params
 from hmppi_ros.ros.controller_node import hold_reference
-from hmppi_ros.core import config as c
 from hmppi_ros.ros.planner_node import GoalTracker
 from hmppi_ros.stack.domain import DomainLease
 
@@ -25,7 +26,7 @@ SIM_LIVE = ('command_timeout', 'max_push_force', 'push.force', 'push.duration', 
 def make_node():
     """Return ``f(name, args) -> node`` in a private context; everything is torn down after."""
     made = []
-    lease = DomainLease(95, 101)
+    lease = DomainLease(*DOMAIN_RANGE)
 
     def make(name, args=()):
         ctx = Context()
@@ -41,7 +42,7 @@ def make_node():
     lease.release()
 
 
-@pytest.mark.parametrize('robot', ['fixed', 'mobile'])
+@pytest.mark.parametrize('robot', ['fixed', 'mobile', 'iiwa'])
 def test_params_file_matches_load_config(make_node, robot):
     path = str(c.config_path(robot))
     expected = c.load_all(path)
@@ -105,7 +106,7 @@ def test_bad_override_fails_at_declaration(make_node):
     with pytest.raises((ParameterException, c.ConfigError)):
         ros_params.declare_config(node, c.SimConfig)
     node = make_node('hmppi_sim', ['-p', 'robot:=tank'])
-    with pytest.raises((ParameterException, c.ConfigError), match='one of fixed, mobile'):
+    with pytest.raises((ParameterException, c.ConfigError), match='tank'):
         ros_params.declare_config(node, c.SimConfig)
 
 
@@ -148,3 +149,5 @@ def test_hold_reference():
     np.testing.assert_allclose(qd, 0.0)
     np.testing.assert_allclose(base, [1.0, 2.0, 0.5])
     assert hold_reference(0.0, np.zeros(7)).base is None
+    six = hold_reference(1.0, np.ones(6))  # any arm: the knot has the arm's joint count
+    assert six.q.shape == six.qd.shape == six.qdd.shape == (1, 6)

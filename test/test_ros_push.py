@@ -1,12 +1,10 @@
 """A push mid-motion shows in ee_pose and the goal is still reached; the hmppi CLI against the
 running stack (push rejection, echo, goal); clean shutdown of all three nodes.
 
-Real processes in an isolated ROS_DOMAIN_ID (95-101), localhost discovery; waits are on
-messages, never fixed sleeps.
+Real processes in an isolated ROS_DOMAIN_ID (HMPPI_TEST_DOMAINS, default 95-101),
+localhost discovery; waits are on messages, never fixed sleeps.
 """
 
-import os
-from pathlib import Path
 import subprocess
 import sys
 
@@ -18,29 +16,19 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
+from conftest import latest_status
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.ros import msgs
-from hmppi_ros.core.config import config_path
-from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
-ROOT = Path(__file__).resolve().parents[1]
 # N, world frame, straight down: twice the shipped default, so the deflection the stiff
 # controller allows (about 4 cm in the lock-step runner) stands clear of the trend's error.
 PUSH_FORCE = [0.0, 0.0, -60.0]
 PUSH_DURATION = 0.2              # s
 
 
-def exclude_ids():
-    env = os.environ.get('ROS_DOMAIN_ID')
-    return [int(env)] if env and env.isdigit() else []
-
-
 def planner_diag(arrays):
-    for a in reversed(arrays):
-        d = msgs.diagnostics_dict(a)
-        if 'hmppi_planner: planning' in d:
-            return d['hmppi_planner: planning']
-    return None
+    return latest_status(arrays, 'hmppi_planner: planning')
 
 
 def hmppi(stack, *args, timeout=60):
@@ -52,18 +40,6 @@ def hmppi(stack, *args, timeout=60):
 def wait_future(obs, fut, timeout, stack):
     assert obs.spin_until(fut.done, timeout, stack), 'no answer'
     return fut.result()
-
-
-@pytest.fixture
-def stack(tmp_path):
-    s = Stack(config_path('fixed'), tmp_path, domain_range=(95, 101), exclude=exclude_ids())
-    s.start()
-    obs = Observer(s.domain_id)
-    yield s, obs
-    obs.close()
-    codes = s.stop()
-    # SIGTERM is a clean stop: every node leaves through its finally block with exit code 0.
-    assert codes == {'sim': 0, 'planner': 0, 'controller': 0}, f'{codes}\n{s.logs()}'
 
 
 def test_push_mid_motion_then_goal_reached(stack):
@@ -94,7 +70,8 @@ def test_push_mid_motion_then_goal_reached(stack):
     t_push = msgs.to_sec(poses[-1].header.stamp)
     reply = wait_future(obs, cli.call_async(Trigger.Request()), 20, s)
     assert reply.success, reply.message
-    assert 'pushing panda_hand' in reply.message
+    # push.link is empty in the config: the push acts on the robot's end effector.
+    assert f'pushing {load_robot("fixed").ee_link} ' in reply.message
 
     # Deviation along the push: hand height against its pre-push trend.
     assert obs.spin_until(lambda: msgs.to_sec(poses[-1].header.stamp) > t_push + 1.0, 30, s)

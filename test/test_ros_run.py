@@ -1,13 +1,13 @@
-"""scripts/run.sh end to end: every fixed-base topic flows with the right types and sizes, the
-default goal is reached (exit 0), and the stack stops cleanly (no process left behind).
+"""scripts/run.sh end to end, per fixed-base robot (the Panda and the iiwa): every topic flows
+with the right types, joint names and sizes, the default goal is reached (exit 0), and the
+stack stops cleanly (no process left behind).
 
-Real processes in an isolated ROS_DOMAIN_ID (95-101, outside test.sh's default 5-94), localhost
-discovery; waits are on messages and exit codes, never fixed sleeps.
+Real processes in an isolated ROS_DOMAIN_ID (HMPPI_TEST_DOMAINS, default 95-101, outside
+test.sh's 5-94), localhost discovery; waits are on messages and exit codes, never fixed sleeps.
 """
 
 import math
 import os
-from pathlib import Path
 import signal
 import subprocess
 
@@ -19,12 +19,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from conftest import DOMAIN_RANGE, exclude_ids, merged_diagnostics, ROOT, type_name
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.ros import msgs
 from hmppi_ros.stack.domain import DomainLease
 from hmppi_ros.stack.launch import Observer, ros_env, shm_clean
 
 pytestmark = pytest.mark.ros
-ROOT = Path(__file__).resolve().parents[1]
 
 FIXED_TOPICS = {
     '/clock': Clock,
@@ -36,44 +37,28 @@ FIXED_TOPICS = {
 }
 
 
-def type_name(cls):
-    """Return ``pkg/msg/Name`` of a message class."""
-    return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
-
-
-def exclude_ids():
-    env = os.environ.get('ROS_DOMAIN_ID')
-    return [int(env)] if env and env.isdigit() else []
-
-
-def check_fixed_messages(seen):
-    """Sizes and frames of one message per topic (shared with the other stack tests)."""
+def check_fixed_messages(seen, robot):
+    """Names, sizes and frames of one message per topic, for a fixed-base ``robot``."""
+    n = robot.n_joints
     js = seen['/joint_states'][-1]
-    assert list(js.name) == msgs.ARM_JOINTS
-    assert len(js.position) == len(js.velocity) == len(js.effort) == 7
+    assert list(js.name) == list(robot.joints)
+    assert len(js.position) == len(js.velocity) == len(js.effort) == n
     pose = seen['/ee_pose'][-1]
     assert pose.header.frame_id == 'world'
     p, q = msgs.pose_arrays(pose)
     assert abs(float((q * q).sum()) - 1.0) < 1e-6
     cmd = seen['/effort_controller/commands'][-1]
-    assert len(cmd.data) == 7 and all(math.isfinite(v) for v in cmd.data)
+    assert len(cmd.data) == n and all(math.isfinite(v) for v in cmd.data)
     ref = seen['/reference_trajectory'][-1]
-    assert list(ref.joint_names) == msgs.ARM_JOINTS
+    assert list(ref.joint_names) == list(robot.joints)
     assert len(ref.points) >= 2
     for pt in ref.points:
-        assert len(pt.positions) == len(pt.velocities) == len(pt.accelerations) == 7
+        assert len(pt.positions) == len(pt.velocities) == len(pt.accelerations) == n
     tfs = [msgs.to_sec(pt.time_from_start) for pt in ref.points]
     assert tfs[0] == 0.0 and all(b > a for a, b in zip(tfs, tfs[1:]))
     assert msgs.to_sec(ref.header.stamp) > 0.0
     clocks = [msgs.to_sec(m.clock) for m in seen['/clock']]
     assert all(b >= a for a, b in zip(clocks, clocks[1:]))
-
-
-def merged_diagnostics(arrays):
-    out = {}
-    for a in arrays:
-        out.update(msgs.diagnostics_dict(a))
-    return out
 
 
 def check_diagnostics(diag, controller=True):
@@ -91,12 +76,14 @@ def check_diagnostics(diag, controller=True):
             assert key in ctrl, key
 
 
-def test_run_sh_fixed_reaches_default_goal(tmp_path):
-    lease = DomainLease(95, 101, exclude=exclude_ids())
+@pytest.mark.parametrize('robot_name', ['fixed', 'iiwa'])
+def test_run_sh_reaches_default_goal(tmp_path, robot_name):
+    robot = load_robot(robot_name)
+    lease = DomainLease(*DOMAIN_RANGE, exclude=exclude_ids())
     env = ros_env(lease.domain_id)
     env['HMPPI_LOG_DIR'] = str(tmp_path / 'log')
     out = open(tmp_path / 'run.out', 'w+')
-    proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'run.sh'), 'fixed', '--timeout',
+    proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'run.sh'), robot_name, '--timeout',
                              '100'], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
                             start_new_session=True)
     obs = Observer(lease.domain_id)
@@ -131,7 +118,7 @@ def test_run_sh_fixed_reaches_default_goal(tmp_path):
         services = dict(obs.node.get_service_names_and_types())
         assert services.get('/hmppi_sim/push') == ['std_srvs/srv/Trigger']
         assert services.get('/hmppi_sim/reset') == ['std_srvs/srv/Trigger']
-        check_fixed_messages(seen)
+        check_fixed_messages(seen, robot)
         check_diagnostics(merged_diagnostics(seen['/diagnostics']))
 
         # Spin while waiting, so the observer sees the diagnostics until the end.

@@ -1,12 +1,11 @@
 """hmppi_sim alone: bad commands are dropped, ~/apply_wrench holds a wrench until zeroed,
 ~/push refuses what its limits forbid, ~/reset restores the start, SIGTERM exits cleanly.
 
-A real process in an isolated ROS_DOMAIN_ID (95-101), localhost discovery; waits are on
-messages, never fixed sleeps.
+A real process in an isolated ROS_DOMAIN_ID (HMPPI_TEST_DOMAINS, default 95-101),
+localhost discovery; waits are on messages, never fixed sleeps.
 """
 
 import math
-import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -19,37 +18,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from conftest import latest_status
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.ros import base_node as bn
 from hmppi_ros.ros import msgs
-from hmppi_ros.core.config import config_path, READY_Q
-from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
-
-
-def exclude_ids():
-    env = os.environ.get('ROS_DOMAIN_ID')
-    return [int(env)] if env and env.isdigit() else []
-
-
-@pytest.fixture
-def sim(tmp_path):
-    s = Stack(config_path('fixed'), tmp_path, nodes=('sim',), domain_range=(95, 101),
-              exclude=exclude_ids())
-    s.start()
-    obs = Observer(s.domain_id)
-    yield s, obs
-    obs.close()
-    codes = s.stop()
-    assert codes == {'sim': 0}, f'{codes}\n{s.logs()}'
+ROBOT = load_robot('fixed')
 
 
 def sim_diag(arrays):
-    for a in reversed(arrays):
-        d = msgs.diagnostics_dict(a)
-        if 'hmppi_sim: physics' in d:
-            return d['hmppi_sim: physics']
-    return None
+    return latest_status(arrays, 'hmppi_sim: physics')
 
 
 def call(obs, s, client, timeout=20):
@@ -79,17 +58,19 @@ def test_sim_inputs_and_services(sim):
                           and wrench.get_subscription_count() > 0, 60, s), s.logs()
     d = sim_diag(diags)
     assert d['holding'] is True  # no controller: the sim holds the arm itself
-    np.testing.assert_allclose(msgs.joint_state_arrays(states[-1])[0], READY_Q, atol=1e-3)
+    assert list(states[-1].name) == list(ROBOT.joints)
+    np.testing.assert_allclose(msgs.joint_state_arrays(states[-1])[0], ROBOT.ready_q, atol=1e-3)
 
     # Malformed torque commands are dropped, counted and warned about. The sim reads commands
     # best effort, so the first samples can precede the match on its side: keep sending.
     bad = Float64MultiArray()
-    bad.data = [0.0] * 6 + [math.nan]
+    n = ROBOT.n_joints
+    bad.data = [0.0] * (n - 1) + [math.nan]
     last = [0.0]
 
     def dropped_both():
         if time.monotonic() - last[0] > 0.1:
-            cmd.publish(msgs.float64_array([0.0] * 6))
+            cmd.publish(msgs.float64_array([0.0] * (n - 1)))
             cmd.publish(bad)
             last[0] = time.monotonic()
         return sim_diag(diags)['dropped_commands'] >= 2
@@ -99,7 +80,7 @@ def test_sim_inputs_and_services(sim):
     # A persistent wrench moves the (only gravity-compensated) hand until it is zeroed.
     z0 = msgs.pose_arrays(poses[-1])[0][2]
     w = WrenchStamped()
-    w.header.frame_id = 'panda_hand'
+    w.header.frame_id = ROBOT.ee_link
     w.wrench.force.z = -20.0
     wrench.publish(w)
     assert obs.spin_until(lambda: msgs.pose_arrays(poses[-1])[0][2] < z0 - 0.03, 10, s), \
@@ -131,6 +112,6 @@ def test_sim_inputs_and_services(sim):
     # The clock kept counting forward (states queued before the reset may still arrive).
     def at_start():
         q = msgs.joint_state_arrays(states[-1])[0]
-        return np.allclose(q, READY_Q, atol=1e-3)
+        return np.allclose(q, ROBOT.ready_q, atol=1e-3)
     assert obs.spin_until(at_start, 10, s), msgs.joint_state_arrays(states[-1])[0]
     assert msgs.to_sec(states[-1].header.stamp) > t_before

@@ -34,7 +34,9 @@ from trajectory_msgs.msg import JointTrajectory
 from . import base_node as bn
 from . import msgs
 from . import validation
+from . import viz
 from ..core.config import ControllerConfig
+from ..core.description import load_robot
 from ..core.types import Reference
 from .ros_params import declare_config, default_sim_time
 
@@ -45,13 +47,14 @@ def hold_reference(t, q, base=None):
     """Return a one-knot reference that holds ``q`` (and the base pose) from time ``t``.
 
     :param t: sim time, s
-    :param q: ``(7,)`` rad
-    :param base: ``(3,)`` or None
+    :param q: ``(n,)`` arm joint positions, rad
+    :param base: ``(3,)`` base pose x, y, yaw, or None on a fixed base
     """
-    z = np.zeros((1, 7))
-    return Reference(times=np.array([t]), q=np.asarray(q, float)[None], qd=z, qdd=z,
-                     base=None if base is None else np.asarray(base, float)[None],
-                     base_vel=None if base is None else np.zeros((1, 3)))
+    q = np.asarray(q, float)[None]
+    z = np.zeros_like(q)
+    b = None if base is None else np.asarray(base, float)[None]
+    return Reference(times=np.array([t]), q=q, qd=z, qdd=z, base=b,
+                     base_vel=None if b is None else np.zeros_like(b))
 
 
 class ControllerNode(bn.OrderedInputs, Node):
@@ -67,11 +70,14 @@ class ControllerNode(bn.OrderedInputs, Node):
         from ..core.energy import EnergyController
         from ..sim.dynamics import PyBulletDynamics
         self.ctrl = EnergyController(cfg)
-        self.mobile = cfg.robot == 'mobile'
+        self.robot = load_robot(cfg.robot)
+        self.mobile = self.robot.mobile
+        self.joints = list(self.robot.joints)
+        self.base_joints = list(self.robot.base_joint_names)
         self.period = 1.0 / cfg.rate
         # The PyBullet model is the simulator's own, with the configured gravity.
-        self.torque = make_computed_torque(PyBulletDynamics(gravity=cfg.gravity), cfg,
-                                           self.period)
+        self.torque = make_computed_torque(PyBulletDynamics(self.robot, gravity=cfg.gravity),
+                                           cfg, self.period)
         self.kp, self.kd = self.torque.kp, self.torque.kd
 
         self.js = None
@@ -101,6 +107,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.pub_twist = (self.create_publisher(Twist, 'cmd_vel', bn.QOS_STREAM)
                           if self.mobile else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
+        self.viz = viz.ControllerViz(self, self.joints)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states,
                                  bn.QOS_SENSOR)
         if self.mobile:
@@ -138,9 +145,7 @@ class ControllerNode(bn.OrderedInputs, Node):
     def on_reference(self, msg):
         """Convert and track a new reference; malformed or stale ones are dropped."""
         try:
-            ref = msgs.trajectory_to_reference(msg)
-            if self.mobile and ref.base is None:
-                raise ValueError('mobile controller needs base_x, base_y, base_yaw')
+            ref = msgs.trajectory_to_reference(msg, self.joints, self.base_joints)
         except ValueError as exc:
             self.dropped_refs += 1
             self._warn_throttled(f'dropped reference_trajectory: {exc}')
@@ -209,7 +214,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         t0 = time.perf_counter()
         now = bn.sim_seconds(self)
         try:
-            state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+            state = msgs.robot_state(self.js, self.odom if self.mobile else None, self.joints)
             parts = (state.q, state.qd) + ((state.base, state.base_vel) if self.mobile else ())
             if not all(np.all(np.isfinite(v)) for v in parts):
                 raise ValueError('non-finite joint_states or odom')
@@ -255,6 +260,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.win_latency.tick(1e3 * (t1 - self.js_wall))
         self.win_age.tick(1e3 * max(age, 0.0))
         self.last_info = cmd.info
+        self.viz.publish(now, cmd, tau)
 
     # ----------------------------------------------------------------------------------------
     # Diagnostics.

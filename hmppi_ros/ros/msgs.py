@@ -3,13 +3,14 @@
 Everything here works on message objects only, so it needs no ``rclpy.init``. Times are float
 seconds on the ROS clock of the stamp (sim time in this package).
 
-Base joints in a :class:`~trajectory_msgs.msg.JointTrajectory` (``base_x``, ``base_y``,
-``base_yaw``): positions are the world pose; velocities are the time derivatives of those
-positions (world frame), as for any joint; the :class:`~hmppi_ros.core.types.Reference` keeps the
-base twist in the base frame, so the conversion rotates by the knot's yaw both ways.
-"""
+Joint names are never assumed: the nodes pass their robot's (``RobotDescription.joints``
+and, on a mobile base, ``base_joint_names``), so the same code carries any arm.
 
-import math
+Base joints in a :class:`~trajectory_msgs.msg.JointTrajectory` (``base_x``, ``base_y``,
+``base_yaw``, DESIGN §3): positions are the world pose; velocities are the time derivatives of
+those positions (world frame), as for any joint; the :class:`~hmppi_ros.core.types.Reference`
+keeps the base twist in the base frame, so the conversion rotates by the knot's yaw both ways.
+"""
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
@@ -21,10 +22,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..core.rotations import quat_angle, quat_to_yaw, rpy_to_quat, yaw_to_quat  # noqa: F401
 from ..core.types import Reference, RobotState
 
-ARM_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
-BASE_JOINTS = ['base_x', 'base_y', 'base_yaw']
 WORLD_FRAME = 'world'
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
@@ -60,50 +60,7 @@ def to_duration(t):
 
 
 # --------------------------------------------------------------------------------------------
-# Rotations (xyzw quaternions, as in ROS and PyBullet).
-
-def yaw_to_quat(yaw):
-    """Return the ``(4,)`` xyzw quaternion of a rotation about z.
-
-    :param yaw: angle, rad
-    """
-    return np.array([0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)])
-
-
-def quat_to_yaw(q):
-    """Return the yaw (rotation about z) of an xyzw quaternion.
-
-    :param q: ``(4,)`` quaternion x y z w
-    """
-    x, y, z, w = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def rpy_to_quat(roll, pitch, yaw):
-    """Return the xyzw quaternion of fixed-axis roll, pitch, yaw (R = Rz Ry Rx, as in ROS).
-
-    :param roll: about x, rad
-    :param pitch: about y, rad
-    :param yaw: about z, rad
-    """
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy,
-                     cr * cp * cy + sr * sp * sy])
-
-
-def quat_angle(q1, q2):
-    """Return the geodesic angle between two unit quaternions, rad in [0, pi].
-
-    :param q1: ``(4,)`` quaternion
-    :param q2: ``(4,)`` quaternion
-    """
-    d = abs(float(np.dot(q1, q2)))
-    return 2.0 * math.acos(min(1.0, d))
-
+# Goals (rotations: hmppi_ros.core.rotations, re-exported above for the message code's users).
 
 def check_goal(position, quaternion, tol=1e-3):
     """Validate a goal pose; normalise its quaternion.
@@ -130,14 +87,14 @@ def check_goal(position, quaternion, tol=1e-3):
 # --------------------------------------------------------------------------------------------
 # Joint states and robot state.
 
-def joint_state(stamp, q, qd, effort, names=ARM_JOINTS, msg=None):
+def joint_state(stamp, q, qd, effort, names, msg=None):
     """Fill a ``sensor_msgs/JointState``.
 
     :param stamp: ``Time`` message
-    :param q: positions, rad
-    :param qd: velocities, rad/s
-    :param effort: torques, N*m
-    :param names: joint names
+    :param q: ``(n,)`` positions, rad
+    :param qd: ``(n,)`` velocities, rad/s
+    :param effort: ``(n,)`` torques, N*m
+    :param names: the ``n`` joint names (the robot description's ``joints``)
     :param msg: message to reuse (the sim publishes at 1 kHz)
     """
     msg = msg or JointState()
@@ -150,17 +107,19 @@ def joint_state(stamp, q, qd, effort, names=ARM_JOINTS, msg=None):
     return msg
 
 
-def joint_state_arrays(msg, names=ARM_JOINTS):
+def joint_state_arrays(msg, names=None):
     """Read positions, velocities and efforts of ``names`` from a ``JointState``, by name.
 
     Messages whose names match ``names`` in order take a fast path; others are reordered.
 
     :param msg: ``sensor_msgs/JointState``
-    :param names: the joints wanted, in order
+    :param names: the joints wanted, in order; None: every joint, in the message's order
     :returns: ``(q, qd, effort)`` arrays; missing velocity/effort fields become zeros
     :raises ValueError: a joint is missing or the arrays are inconsistent
     """
     n = len(msg.name)
+    if names is None:
+        names = list(msg.name)
     if list(msg.name) == list(names):
         idx = None
     else:
@@ -182,14 +141,15 @@ def joint_state_arrays(msg, names=ARM_JOINTS):
             field(msg.effort, 'efforts', False))
 
 
-def robot_state(js, odom=None):
+def robot_state(js, odom=None, names=None):
     """Build a :class:`RobotState` from a ``JointState`` and, on a mobile base, an ``Odometry``.
 
     :param js: ``sensor_msgs/JointState``
     :param odom: ``nav_msgs/Odometry`` or None on a fixed base
+    :param names: the arm joints, in order (see :func:`joint_state_arrays`)
     :returns: :class:`RobotState`, ``time`` from the joint state's stamp
     """
-    q, qd, _ = joint_state_arrays(js)
+    q, qd, _ = joint_state_arrays(js, names)
     base = base_vel = None
     if odom is not None:
         base, base_vel = odometry_arrays(odom)
@@ -306,11 +266,11 @@ def float64_array(values, msg=None):
     return msg
 
 
-def effort_command(msg, n=7):
+def effort_command(msg, n):
     """Validate a torque command.
 
     :param msg: ``std_msgs/Float64MultiArray``
-    :param n: required length
+    :param n: required length (one torque per arm joint)
     :returns: ``(n,)`` array
     :raises ValueError: wrong length or non-finite values, with the reason
     """
@@ -339,24 +299,27 @@ def _base_twist_from_rates(base, rates):
     return np.stack([c * dx + s * dy, -s * dx + c * dy, w], axis=1)
 
 
-def reference_to_trajectory(ref, stamp=None, mobile=None):
+def reference_to_trajectory(ref, joints, base_joints=(), stamp=None):
     """Convert a :class:`Reference` into a ``trajectory_msgs/JointTrajectory``.
 
     ``header.stamp`` is the first knot's time (unless given) and every point's
     ``time_from_start`` is relative to it.
 
-    :param ref: :class:`Reference` with absolute (sim) times
+    :param ref: :class:`Reference` with absolute (sim) times, ``q`` of shape ``(T, n)``
+    :param joints: the ``n`` arm joint names
+    :param base_joints: names of the base coordinates x, y, yaw (mobile), or empty
     :param stamp: header time, s; default ``ref.times[0]``
-    :param mobile: add the base joints; default: when ``ref.base`` is set
     """
-    mobile = ref.base is not None if mobile is None else mobile
+    mobile = len(base_joints) > 0
     if mobile and ref.base is None:
         raise ValueError('a mobile trajectory needs ref.base')
+    if np.shape(ref.q)[-1] != len(joints):
+        raise ValueError(f'reference has {np.shape(ref.q)[-1]} joints, names {len(joints)}')
     t0 = float(ref.times[0]) if stamp is None else float(stamp)
     msg = JointTrajectory()
     msg.header.stamp = to_stamp(t0)
     msg.header.frame_id = WORLD_FRAME
-    msg.joint_names = ARM_JOINTS + (BASE_JOINTS if mobile else [])
+    msg.joint_names = list(joints) + list(base_joints)
     pos, vel, acc = np.asarray(ref.q, float), np.asarray(ref.qd, float), np.asarray(ref.qdd, float)
     if mobile:
         base = np.asarray(ref.base, dtype=float)
@@ -380,24 +343,26 @@ def reference_to_trajectory(ref, stamp=None, mobile=None):
     return msg
 
 
-def trajectory_to_reference(msg):
+def trajectory_to_reference(msg, joints, base_joints=()):
     """Convert a ``JointTrajectory`` back into a :class:`Reference` with absolute times.
 
-    Joints are matched by name; base joints are used when all three are present.
+    Joints are matched by name, so extra joints and any order are fine.
 
     :param msg: ``trajectory_msgs/JointTrajectory``
-    :raises ValueError: missing arm joints, no points, inconsistent sizes, non-increasing or
-        non-finite values
+    :param joints: the arm joint names wanted, in order
+    :param base_joints: names of the base coordinates x, y, yaw, required when given
+    :raises ValueError: missing arm or base joints, no points, inconsistent sizes,
+        non-increasing or non-finite values
     """
     names = list(msg.joint_names)
     lookup = {n: i for i, n in enumerate(names)}
-    missing = [j for j in ARM_JOINTS if j not in lookup]
+    missing = [j for j in list(joints) + list(base_joints) if j not in lookup]
     if missing:
         raise ValueError(f'reference_trajectory lacks {missing}')
     if not msg.points:
         raise ValueError('reference_trajectory has no points')
     n = len(names)
-    mobile = all(j in lookup for j in BASE_JOINTS)
+    mobile = len(base_joints) > 0
     t0 = to_sec(msg.header.stamp)
     times = np.empty(len(msg.points))
     pos = np.empty((len(msg.points), n))
@@ -418,10 +383,10 @@ def trajectory_to_reference(msg):
         raise ValueError('reference_trajectory has non-finite values')
     if len(times) > 1 and np.any(np.diff(times) <= 0.0):
         raise ValueError('reference_trajectory time_from_start must increase')
-    arm = [lookup[j] for j in ARM_JOINTS]
+    arm = [lookup[j] for j in joints]
     base = base_vel = None
     if mobile:
-        b = [lookup[j] for j in BASE_JOINTS]
+        b = [lookup[j] for j in base_joints]
         base = pos[:, b]
         base_vel = _base_twist_from_rates(base, vel[:, b])
     return Reference(times=times, q=pos[:, arm], qd=vel[:, arm], qdd=acc[:, arm], base=base,

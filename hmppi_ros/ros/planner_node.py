@@ -35,7 +35,9 @@ from trajectory_msgs.msg import JointTrajectory
 from . import base_node as bn
 from . import msgs
 from . import validation
+from . import viz
 from ..core.config import PlannerConfig
+from ..core.description import load_robot
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
@@ -108,13 +110,17 @@ class PlannerNode(bn.OrderedInputs, Node):
     def __init__(self):
         super().__init__('hmppi_planner')
         default_sim_time(self)
+        viz_on, viz_samples = viz.declare_planner_params(self)
         self.cfg, self.params = declare_config(self, PlannerConfig, live=LIVE,
                                                on_change=self.on_params)
         cfg = self.cfg
         bn.set_torch_threads(cfg.torch_threads)
         from ..core.storm import StormPlanner  # torch work starts here, after valid params
         self.planner = StormPlanner(cfg)
-        self.mobile = cfg.robot == 'mobile'
+        self.robot = load_robot(cfg.robot)
+        self.mobile = self.robot.mobile
+        self.joints = list(self.robot.joints)
+        self.base_joints = list(self.robot.base_joint_names)
         self.single = cfg.mode == 'single_level'
         self.tracker = GoalTracker(cfg.goal_tolerance, cfg.goal_orientation_tolerance)
         self.goal = (np.asarray(cfg.goal_position, float),
@@ -142,8 +148,8 @@ class PlannerNode(bn.OrderedInputs, Node):
         if self.single:
             from ..core.computed_torque import make_computed_torque
             from ..sim.dynamics import PyBulletDynamics
-            self.torque = make_computed_torque(PyBulletDynamics(gravity=cfg.gravity), cfg,
-                                               1.0 / cfg.rate)
+            self.torque = make_computed_torque(
+                PyBulletDynamics(self.robot, gravity=cfg.gravity), cfg, 1.0 / cfg.rate)
             kp, kd = self.torque.kp, self.torque.kd
             self.pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                                  bn.QOS_STREAM)
@@ -155,6 +161,7 @@ class PlannerNode(bn.OrderedInputs, Node):
             self.pub_ref = self.create_publisher(JointTrajectory, 'reference_trajectory',
                                                  bn.QOS_RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
+        self.viz = viz.PlannerViz(self, viz_on, viz_samples)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states,
                                  bn.QOS_SENSOR)
         if self.mobile:
@@ -244,7 +251,7 @@ class PlannerNode(bn.OrderedInputs, Node):
         """
         try:
             pos, quat, note = msgs.check_goal(position, quaternion)
-            reach = validation.reach_check(pos, mobile=self.mobile, arm_mount=self.cfg.arm_mount)
+            reach = validation.reach_check(pos, self.robot)
             self.planner.set_goal(reach.target, quat)
         except ValueError as exc:
             self._reject(source, str(exc))
@@ -291,7 +298,7 @@ class PlannerNode(bn.OrderedInputs, Node):
         t0 = time.perf_counter()
         now = bn.sim_seconds(self)
         try:
-            state = msgs.robot_state(self.js, self.odom if self.mobile else None)
+            state = msgs.robot_state(self.js, self.odom if self.mobile else None, self.joints)
             # Only an old state is skipped: one newer than our clock (a starved process reads
             # /clock late) is the freshest there is.
             if now - state.time > STATE_STALE_S:
@@ -318,14 +325,15 @@ class PlannerNode(bn.OrderedInputs, Node):
             if self.mobile:
                 self.pub_twist.publish(msgs.twist(cmd.base_twist))
         else:
-            self.pub_ref.publish(msgs.reference_to_trajectory(plan.reference,
-                                                              mobile=self.mobile))
+            self.pub_ref.publish(msgs.reference_to_trajectory(plan.reference, self.joints,
+                                                              self.base_joints))
         if self.ee_time is None or state.time - self.ee_time > EE_POSE_STALE_S:
             # No simulator hand pose (a real robot, say): use our own kinematics instead.
             pos_err, ori_err = self._goal_error(state)
             self.tracker.update(state.time, pos_err, ori_err)
         self.last_plan = plan
         self.win.tick(1e3 * (time.perf_counter() - t0))
+        self.viz.publish(plan)
 
     def _goal_error(self, state):
         """Return the hand's error to the goal the user asked for (not the reachable target).
@@ -336,8 +344,8 @@ class PlannerNode(bn.OrderedInputs, Node):
         if not self.reach.reachable:
             import torch
             opts = {'dtype': self.planner.dtype, 'device': self.planner.device}
-            q = torch.as_tensor(np.asarray(state.q, float).reshape(1, 7), **opts)
-            base = (torch.as_tensor(np.asarray(state.base, float).reshape(1, 3), **opts)
+            q = torch.as_tensor(np.asarray(state.q, float).reshape(1, -1), **opts)
+            base = (torch.as_tensor(np.asarray(state.base, float).reshape(1, -1), **opts)
                     if self.mobile else None)
             p = self.planner.kinematics.forward(q, base)[0][0].cpu().numpy().astype(float)
             pos_err = float(np.linalg.norm(p - self.goal[0]))
@@ -382,6 +390,7 @@ class PlannerNode(bn.OrderedInputs, Node):
             for k in ('cost', 'ess'):
                 if k in self.last_plan.info:
                     values[k] = float(self.last_plan.info[k])
+            values.update(viz.cost_share_values(self.last_plan.info.get('cost_terms')))
         level, message = 'ok', 'goal reached' if tr.reached else 'moving to the goal'
         if not self.reach.reachable:
             level = 'warn'

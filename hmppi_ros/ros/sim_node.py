@@ -10,8 +10,11 @@ Commands follow the ros2_control effort convention: the latest torque vector is 
 hold) every step until a newer one arrives; after ``command_timeout`` of sim time without one the
 arm holds itself (gravity compensation plus ``hold_damping``) and the base stops. The switch is
 logged once each way and shown in ``/diagnostics`` (level WARN while holding). Malformed commands
-(wrong length, non-finite) are dropped; torques beyond the Franka limits are clipped; both are
+(wrong length, non-finite) are dropped; torques beyond the robot's limits are clipped; both are
 counted in ``/diagnostics``.
+
+Every robot fact (joint names on ``joint_states``, torque limits, the default pushed link: the
+end effector) comes from the robot description that ``robot`` names.
 """
 
 import time
@@ -29,7 +32,9 @@ from std_srvs.srv import Trigger
 from . import base_node as bn
 from . import msgs
 from . import validation
-from ..core.config import SimConfig, TAU_MAX
+from . import viz
+from ..core.config import SimConfig
+from ..core.description import load_robot
 from .ros_params import declare_config
 
 # Catch-up policy after a late tick: at most this many steps back to back before serving
@@ -70,9 +75,11 @@ class SimNode(Node):
     def __init__(self):
         super().__init__('hmppi_sim')
         self.cfg, self.params = declare_config(self, SimConfig, live=LIVE)
+        self.robot = load_robot(self.cfg.robot)
         from ..sim.world import World  # pybullet loads here, after the parameters are valid
         self.world = World(self.cfg)
-        self.mobile = self.cfg.robot == 'mobile'
+        self.mobile = self.robot.mobile
+        self.joints = list(self.robot.joints)
         self.dt = 1.0 / self.cfg.physics_rate
         self.pose_every = max(1, int(round(self.cfg.physics_rate / self.cfg.ee_pose_rate)))
         # /clock stays monotonic across ~/reset: the world restarts at 0, the clock does not,
@@ -92,7 +99,7 @@ class SimNode(Node):
         self.clipped_cmds = 0
         self.clip_steps_before = 0  # world.clip_count restarts at ~/reset; this keeps the sum
         self.clip_steps_logged = 0
-        self.tau_max = np.asarray(TAU_MAX)
+        self.tau_max = np.asarray(self.robot.tau_max, dtype=float)
         self.throttle = validation.LogThrottle(1.0)
         self.state = self.world.state()
 
@@ -111,6 +118,7 @@ class SimNode(Node):
         self.create_service(Trigger, '~/push', self.on_push)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
+        self.viz = viz.SimViz(self, viz.world_urdf_text(self.world, self.cfg))
 
         # Messages reused every step: the 1 kHz loop is the hot path of this process.
         self.msg_clock = Clock()
@@ -131,7 +139,7 @@ class SimNode(Node):
             self.get_logger().info('SCHED_FIFO not requested (sched_fifo false or not real '
                                    'time); running at normal priority')
         self.get_logger().info(
-            f'{self.cfg.robot} world at {self.cfg.physics_rate:g} Hz, '
+            f'{self.cfg.robot} world ({self.robot.description}) at {self.cfg.physics_rate:g} Hz, '
             f'{"real time" if self.cfg.real_time else "as fast as possible"}, '
             f'ee_pose every {self.pose_every} steps')
         self.get_logger().info('holding the arm (gravity compensation, damping, braking) '
@@ -195,7 +203,8 @@ class SimNode(Node):
         self.msg_clock.clock = stamp
         self.pub_clock.publish(self.msg_clock)
         st = self.state
-        msgs.joint_state(stamp, st.q, st.qd, self.world.applied_torque, msg=self.msg_js)
+        msgs.joint_state(stamp, st.q, st.qd, self.world.applied_torque, self.joints,
+                         msg=self.msg_js)
         self.pub_js.publish(self.msg_js)
         if self.steps % self.pose_every == 0:
             pos, quat = self.world.ee_pose()
@@ -203,6 +212,7 @@ class SimNode(Node):
             if self.mobile:
                 self.pub_odom.publish(msgs.odometry(stamp, st.base, st.base_vel,
                                                     msg=self.msg_odom))
+        self.viz.step(self.steps, stamp)
 
     def spin(self, executor):
         """Pace the physics to the wall clock while serving callbacks between steps.
@@ -246,7 +256,7 @@ class SimNode(Node):
     def on_command(self, msg):
         """Store a torque command (zero-order hold); drop malformed ones with a warning."""
         try:
-            tau = msgs.effort_command(msg, 7)
+            tau = msgs.effort_command(msg, self.robot.n_joints)
         except ValueError as exc:
             self.dropped_cmds += 1
             self._warn_throttled(f'dropped effort_controller/commands: {exc}')
@@ -255,7 +265,7 @@ class SimNode(Node):
             # world.step clips every step; counted once per command here, for diagnostics.
             self.clipped_cmds += 1
             over = np.nonzero(np.abs(tau) > self.tau_max)[0] + 1
-            self._warn_throttled(f'torque command beyond the Franka limits on joint(s) '
+            self._warn_throttled(f'torque command beyond the torque limits on joint(s) '
                                  f'{over.tolist()}: clipped to +-{self.tau_max[over - 1]} N*m')
         self.tau = tau
         self.tau_time = self.world.time
@@ -295,10 +305,17 @@ class SimNode(Node):
             return f'|force| = {fn:.1f} N exceeds max_push_force = {self.cfg.max_push_force} N'
         return None
 
+    def push_link(self, link=''):
+        """Return the link a push acts on: ``link``, else ``push.link``, else the end effector.
+
+        :param link: the link asked for ('' when none)
+        """
+        return link or self.cfg.push.link or self.robot.ee_link
+
     def on_wrench(self, msg):
         """Hold a persistent wrench on ``header.frame_id`` (default push.link) until zeroed."""
         link, force, torque = msgs.wrench_arrays(msg)
-        link = link or self.cfg.push.link
+        link = self.push_link(link)
         why = self._check_wrench(force, torque)
         if why is not None:
             self.get_logger().warn(f'rejected ~/apply_wrench on {link}: {why}')
@@ -315,6 +332,7 @@ class SimNode(Node):
     def on_push(self, request, response):
         """Apply the ``push.*`` wrench for ``push.duration`` (Gazebo ApplyLinkWrench)."""
         p = self.cfg.push
+        link = self.push_link()
         why = self._check_wrench(p.force, p.torque)
         if why is None and p.duration < 0.0:
             why = (f'a continuous push (duration {p.duration} s) exceeds max_push_duration = '
@@ -331,7 +349,7 @@ class SimNode(Node):
             response.success, response.message = True, 'duration 0: nothing applied'
             return response
         try:
-            self.world.push(p.link, np.asarray(p.force, float), np.asarray(p.torque, float),
+            self.world.push(link, np.asarray(p.force, float), np.asarray(p.torque, float),
                             float(p.duration))
         except (ValueError, KeyError) as exc:
             response.success, response.message = False, f'push rejected: {exc}'
@@ -339,7 +357,7 @@ class SimNode(Node):
             return response
         self.pushes += 1
         response.success = True
-        response.message = (f'pushing {p.link} with force {list(p.force)} N, torque '
+        response.message = (f'pushing {link} with force {list(p.force)} N, torque '
                             f'{list(p.torque)} N*m for {p.duration} s from t = '
                             f'{self.sim_time():.3f} s')
         self.get_logger().info(response.message)

@@ -4,13 +4,13 @@ Everything here is a plain function or a small class over floats and numpy array
 rules the nodes apply (which stamps count as stale, which goals are reachable, when a clock has
 stalled, what a bad parameter message says) are unit-tested without starting ROS.
 
-Reach (ours, from the arm's kinematics): the Panda's ``panda_hand`` frame is at most
-:data:`PANDA_REACH_M` from the shoulder (joint 2's axis, :data:`SHOULDER_HEIGHT_M` above
-``panda_link0``): 0.8579 m was the largest distance over 4 million random configurations
-within the Franka joint limits, rounded up here. The ground plane of both worlds is ``z = 0``,
-and the fingertips reach about 0.1 m beyond ``panda_hand`` (the Franka hand's TCP offset is
-0.1034 m): pointing down, they touch the floor at a hand height of :data:`HAND_CLEARANCE_M`,
-so no hand goal below :data:`MIN_HAND_Z_M` counts as reachable.
+Reach (ours, from the robot description): the end-effector frame is at most ``reach`` from the
+shoulder (the second joint's axis, ``shoulder_height`` above the arm's base link, shifted by
+``arm_mount`` on a mobile base). The ground plane of every world is ``z = 0``, and the hand
+extends beyond its frame: pointing down it touches the floor at the height
+:func:`hand_clearance` reads off the end-effector link's collision spheres (the Panda's hand
+sphere reaches 0.1 m, its fingertips' TCP offset being 0.1034 m), so no hand goal below
+``FLOOR_Z_M + hand_clearance`` counts as reachable.
 """
 
 from dataclasses import dataclass
@@ -20,11 +20,7 @@ import re
 
 import numpy as np
 
-PANDA_REACH_M = 0.86
-SHOULDER_HEIGHT_M = 0.333
 FLOOR_Z_M = 0.0
-HAND_CLEARANCE_M = 0.1
-MIN_HAND_Z_M = FLOOR_Z_M + HAND_CLEARANCE_M
 # An unreachable goal is replaced by the closest point this far inside the reachable set: the
 # boundary itself is the fully stretched (singular) arm, where computed torque misbehaves.
 REACH_MARGIN_M = 0.03
@@ -105,35 +101,65 @@ class Reach:
     reason: str = None
 
 
-def reach_check(position, mobile=False, arm_mount=(0.0, 0.0, 0.34), reach=PANDA_REACH_M,
-                margin=REACH_MARGIN_M, floor=MIN_HAND_Z_M):
+def hand_clearance(robot):
+    """Return how far the hand reaches beyond its frame, m: its collision spheres' extent.
+
+    The largest ``|centre| + radius`` over the spheres on ``robot.ee_link`` bounds the hand in
+    every orientation (0 when the description lists none).
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    """
+    ext = [float(np.linalg.norm(s.center)) + s.radius for s in robot.collision_spheres
+           if s.link == robot.ee_link]
+    return max(ext, default=0.0)
+
+
+def min_hand_height(robot):
+    """Return the lowest reachable hand height, m (the hand would touch the floor below it).
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    """
+    return FLOOR_Z_M + hand_clearance(robot)
+
+
+def shoulder_position(robot):
+    """Return the shoulder in the frame the arm is mounted in (world, or the base frame), m.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    """
+    return np.asarray(robot.arm_mount, dtype=float) + np.array([0.0, 0.0,
+                                                                 robot.shoulder_height])
+
+
+def reach_check(position, robot, margin=REACH_MARGIN_M, floor=None):
     """Check a goal position against the workspace; return the point to plan for.
 
-    A fixed arm reaches a ball of radius ``reach`` around its shoulder, above ``floor``. A
-    mobile robot can drive anywhere, so only the height band counts: from ``floor`` up to the
-    shoulder height plus ``reach``. An unreachable goal maps to the closest point of the
-    workspace shrunk by ``margin`` ("go as close as it can").
+    A fixed arm reaches a ball of radius ``robot.reach`` around its shoulder, above
+    ``floor``. A mobile robot can drive anywhere, so only the height band counts: from
+    ``floor`` up to the shoulder height plus the reach. An unreachable goal maps to the
+    closest point of the workspace shrunk by ``margin`` ("go as close as it can").
 
     :param position: ``(3,)`` goal position in the world, m
-    :param mobile: the arm sits on the holonomic base
-    :param arm_mount: ``panda_link0`` in the base frame (mobile only), m
-    :param reach: largest shoulder-to-hand distance, m
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` (reach, shoulder
+        height, arm mount, end-effector spheres, base or none)
     :param margin: how far inside the boundary an unreachable goal is moved, m
-    :param floor: lowest hand height, m (the fingers touch the ground plane there)
+    :param floor: lowest hand height, m; default :func:`min_hand_height`
     :returns: :class:`Reach`
     """
     p = np.asarray(position, dtype=float).reshape(3)
-    if mobile:
-        lo, hi = floor, float(arm_mount[2]) + SHOULDER_HEIGHT_M + reach
+    reach = float(robot.reach)
+    floor = min_hand_height(robot) if floor is None else float(floor)
+    shoulder = shoulder_position(robot)
+    if robot.mobile:
+        lo, hi = floor, float(shoulder[2]) + reach
         if lo <= p[2] <= hi:
             return Reach(True, p.copy(), 0.0)
         target = p.copy()
         target[2] = min(max(p[2], lo + margin), hi - margin)
-        where = (f'below {lo:.2f} m (the fingers would touch the floor)' if p[2] < lo
+        where = (f'below {lo:.2f} m (the hand would touch the floor)' if p[2] < lo
                  else f'above the arm\'s reach ({hi:.3f} m)')
         return Reach(False, target, float(abs(p[2] - target[2])),
                      f'height {p[2]:.3f} m is {where}')
-    shoulder = np.array([0.0, 0.0, SHOULDER_HEIGHT_M])
     d = float(np.linalg.norm(p - shoulder))
     if d <= reach and p[2] >= floor:
         return Reach(True, p.copy(), 0.0)
@@ -144,11 +170,11 @@ def reach_check(position, mobile=False, arm_mount=(0.0, 0.0, 0.34), reach=PANDA_
     z_min = floor + margin
     if target[2] < z_min:
         target[2] = z_min
-        horiz = target[:2]
+        horiz = target[:2] - shoulder[:2]
         h = float(np.linalg.norm(horiz))
         h_max = math.sqrt(max(r * r - (z_min - shoulder[2]) ** 2, 0.0))
         if h > h_max:
-            target[:2] = horiz * (h_max / h)
+            target[:2] = shoulder[:2] + horiz * (h_max / h)
     else:
         v = target - shoulder
         n = float(np.linalg.norm(v))
@@ -158,7 +184,7 @@ def reach_check(position, mobile=False, arm_mount=(0.0, 0.0, 0.34), reach=PANDA_
     if d > reach:
         why.append(f'{d:.3f} m from the shoulder, beyond the arm\'s reach of {reach:.3f} m')
     if p[2] < floor:
-        why.append(f'height {p[2]:.3f} m is below {floor:.2f} m (the fingers would touch the '
+        why.append(f'height {p[2]:.3f} m is below {floor:.2f} m (the hand would touch the '
                    'floor)')
     return Reach(False, target, float(np.linalg.norm(p - target)), '; '.join(why))
 
@@ -243,7 +269,7 @@ class LogThrottle:
 def reason_key(text):
     """Return a throttle key for an error text: its words without numbers or value lists.
 
-    ``expected 7 torques, got 6`` and ``expected 7 torques, got 8`` share a key; a NaN
+    ``expected 6 torques, got 5`` and ``expected 6 torques, got 8`` share a key; a NaN
     command does not share it with a short one, so each kind of fault gets its own log line.
 
     :param text: the reason
