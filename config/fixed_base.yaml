@@ -1,5 +1,6 @@
 # Fixed-base Franka Panda: panda_link0 at the world origin.
-# One file drives the three nodes (--ros-args --params-file) and the lock-step runner.
+# Robot facts (joints, limits, ready pose, hand link, gains) come from config/robots/fixed.yaml;
+# one file drives the three nodes (--ros-args --params-file) and the lock-step runner.
 hmppi_sim:
   ros__parameters:
     robot: fixed
@@ -7,13 +8,11 @@ hmppi_sim:
     gravity: 9.81             # m/s^2 (the report used 0.0 for fixed-base runs)
     joint_damping: 0.0        # PyBullet joint damping
     link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
-    initial_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # rad
     ee_pose_rate: 100.0       # Hz
     command_timeout: 0.05     # s, hold the arm when commands stop
     max_push_force: 200.0     # N
     max_push_duration: 5.0    # s
-    push:
-      link: panda_hand
+    push:                     # link: empty = the robot's end effector
       force: [0.0, 0.0, -30.0]  # N, world frame
       torque: [0.0, 0.0, 0.0]   # N*m
       duration: 0.2             # s
@@ -50,7 +49,6 @@ hmppi_controller:
     horizon: 2                # H
     dt: 0.02                  # s
     temperature: 0.2          # lambda
-    noise_std: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0]   # rad/s^2, joint-acceleration noise
     max_acceleration: 10.0    # rad/s^2
     costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
     energy:

@@ -1,19 +1,17 @@
 # Franka Panda on a 4-wheel steerable holonomic base (TidyBot++-like), base starts at the
-# origin facing +x. Gravity is on, as in the report's mobile experiments.
+# origin facing +x. Gravity is on, as in the report's mobile experiments. Robot facts (joints,
+# limits, ready pose, arm mount, base) come from config/robots/mobile.yaml.
 hmppi_sim:
   ros__parameters:
     robot: mobile
     physics_rate: 1000.0      # Hz
     gravity: 9.81             # m/s^2
-    initial_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # rad
     initial_base: [0.0, 0.0, 0.0]   # x m, y m, yaw rad
-    arm_mount: [0.0, 0.0, 0.34]     # m, panda_link0 in base_link (same as planner/controller)
     joint_damping: 0.0        # PyBullet joint damping of the arm joints
     link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
     ee_pose_rate: 100.0       # Hz
     command_timeout: 0.05     # s
-    push:
-      link: panda_hand
+    push:                     # link: empty = the robot's end effector
       force: [0.0, 0.0, -30.0]  # N
       duration: 0.2             # s
 
@@ -25,7 +23,6 @@ hmppi_planner:
     rate: 10.0                # Hz
     num_samples: 1000         # K
     horizon: 20               # H
-    arm_mount: [0.0, 0.0, 0.34]   # m, panda_link0 in base_link
     goal_position: [2.0, 0.5, 0.6]            # m, world: outside the arm's reach at start
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination]
@@ -48,9 +45,7 @@ hmppi_controller:
     rate: 200.0               # Hz
     num_samples: 500          # K
     horizon: 2                # H
-    arm_mount: [0.0, 0.0, 0.34]   # m
     temperature: 0.2          # lambda
-    noise_std: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0]   # rad/s^2, joint-acceleration noise
     base_noise_std: [0.05, 0.05, 0.1]   # m/s, m/s, rad/s (a jerky base shakes the arm)
     base_max_acceleration: [2.0, 2.0, 6.0]   # m/s^2, rad/s^2: rate limit of the twist command
     max_acceleration: 10.0    # rad/s^2

@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Run the whole stack: hmppi_sim (1 kHz), hmppi_planner (10 Hz), hmppi_controller (200 Hz).
 #
-# Usage: scripts/run.sh [fixed|mobile] [--single-level] [--gui] [--goal X Y Z] [--keep]
-#                       [--timeout S] [--only sim,planner,controller] [--params FILE]
+# Usage: scripts/run.sh [fixed|mobile|iiwa|ROBOT] [--single-level] [--gui] [--goal X Y Z]
+#                       [--keep] [--timeout S] [--only sim,planner,controller] [--params FILE]
 #                       [--set NODE:NAME:=VALUE]...
+#
+# The robot names its node config: fixed -> config/fixed_base.yaml, mobile ->
+# config/mobile_base.yaml, any other ROBOT -> config/ROBOT.yaml (iiwa: the KUKA LBR iiwa 7).
 #
 # Exits 0 once the planner reports goal_reached, 2 on timeout, 3 when a node dies (its log tail
 # is printed); with --keep it runs until Ctrl-C. Ctrl-C or SIGTERM stops all nodes cleanly.
@@ -13,7 +16,7 @@
 set -eo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-usage() { sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "${BASH_SOURCE[0]}"; }
 
 robot=fixed
 single=0
@@ -26,7 +29,7 @@ params=""
 sets=()
 while [ $# -gt 0 ]; do
   case "$1" in
-    fixed|mobile) robot="$1" ;;
+    fixed|mobile|iiwa) robot="$1" ;;
     --single-level) single=1 ;;
     --gui) gui=1 ;;
     --keep) keep=1 ;;
@@ -42,17 +45,30 @@ while [ $# -gt 0 ]; do
     --set) [ $# -ge 2 ] || { echo "[run] --set needs NODE:NAME:=VALUE" >&2; exit 64; }
       sets+=("$2"); shift ;;
     -h|--help) usage; exit 0 ;;
-    *) echo "[run] unknown argument: $1" >&2; usage >&2; exit 64 ;;
+    -*) echo "[run] unknown argument: $1" >&2; usage >&2; exit 64 ;;
+    *)
+      # Another robot: any name with a node config in config/ (see "Add a robot", README).
+      [ -f "$root/config/$1.yaml" ] || { echo "[run] unknown robot or argument: $1 (no" \
+        "config/$1.yaml)" >&2; usage >&2; exit 64; }
+      robot="$1" ;;
   esac
   shift
 done
-[ -n "$timeout" ] || { [ "$robot" = mobile ] && timeout=240 || timeout=120; }
-
 source "$root/scripts/setup.sh"
 set +e  # from here on we look at exit codes ourselves
 cd "$root"
-params="${params:-$root/config/${robot}_base.yaml}"
+if [ -z "$params" ]; then
+  params="$root/config/${robot}.yaml"
+  [ -f "$root/config/${robot}_base.yaml" ] && params="$root/config/${robot}_base.yaml"
+fi
 [ -f "$params" ] || { echo "[run] no such params file: $params" >&2; exit 64; }
+if [ -z "$timeout" ]; then
+  # A mobile base drives first: give it longer (the robot description says whether it has one).
+  mobile="$(python -c 'import sys
+from hmppi_ros.core.config import load_config, robot_of
+print(int(robot_of(load_config(sys.argv[1], "hmppi_sim")).mobile))' "$params" 2>/dev/null)"
+  [ "$mobile" = 1 ] && timeout=240 || timeout=120
+fi
 
 # A double parameter must be written as a double on the ROS command line ("1" is an integer).
 float() { awk -v v="$1" 'BEGIN { printf "%.6f", v }'; }

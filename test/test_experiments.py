@@ -5,10 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from hmppi_ros.core.config import ConfigError, READY_Q
+from hmppi_ros.core.config import ConfigError
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.experiments import cli, metrics
 from hmppi_ros.experiments.goals import (fixed_goals, Goal, GoalFileError, load_goals,
-                                         mobile_goals, Push)
+                                         mobile_goals, Push, with_link)
+
+READY_Q = load_robot('fixed').ready_q
 
 GOOD_GOALS = """
 - position: [0.45, 0.1, 0.45]
@@ -90,6 +93,10 @@ def test_goal_file_parsing(tmp_path):
     p0, p1 = goals[1].pushes
     assert p0.force == [0.0, 0.0, -30.0] and p0.duration == 0.2 and p0.link == 'panda_hand'
     assert p1.time == 1.5 and p1.duration == 0.2 and p1.magnitude == pytest.approx(20.0)
+    assert p1.link == ''  # no link: the robot's end effector, filled in per robot
+    aimed = with_link(goals, 'lbr_iiwa_link_7')
+    assert [p.link for p in aimed[1].pushes] == ['panda_hand', 'lbr_iiwa_link_7']
+    assert goals[1].pushes[1].link == ''  # the input is left alone
 
 
 @pytest.mark.parametrize('text, message', [
@@ -139,6 +146,44 @@ def test_builtin_goal_sets_are_seeded_and_reachable():
     for g in mobile_goals(5, seed=0):
         assert 1.0 <= np.linalg.norm(np.asarray(g.position[:2]) - start[:2]) <= 3.0
         assert np.linalg.norm(g.position[:2]) > 0.855   # outside the Panda's reach
+
+
+def test_builtin_goal_sets_are_the_baseline_ones():
+    # The Panda's sets are drawn as before the robot description (571870a): same goals.
+    f = fixed_goals(10, seed=0)
+    assert [g.name for g in f[:2]] == ['fixed0', 'fixed1']
+    np.testing.assert_allclose(f[0].position, [0.3240, 0.3051, 0.5948], atol=1e-4)
+    np.testing.assert_allclose(f[9].position, [0.32722818, -0.21138940, 0.43358908], atol=1e-7)
+    m = mobile_goals(10, seed=0)
+    np.testing.assert_allclose(m[0].position, [1.64586725, 0.76007948, 0.36843809], atol=1e-7)
+    np.testing.assert_allclose(m[9].position, [3.08201449, -0.14832523, 0.77031958], atol=1e-7)
+
+
+def test_iiwa_goal_set_is_its_own_and_reachable():
+    from hmppi_ros.core.rotations import quat_to_matrix
+    from hmppi_ros.experiments.goals import ee_pose_of
+    from hmppi_ros.ros.validation import reach_check
+    iiwa = load_robot('iiwa')
+    goals = fixed_goals(10, seed=0, robot=iiwa)
+    assert [g.name for g in goals] == [f'iiwa{i}' for i in range(10)]
+    start, _, _ = ee_pose_of(iiwa.ready_q, robot=iiwa)
+    np.testing.assert_allclose(start, [0.55, 0.0, 0.446], atol=2e-3)  # in front, flange down
+    for g in goals:
+        p = np.asarray(g.position)
+        assert 0.2 <= np.linalg.norm(p - start) <= 0.5 and p[0] >= 0.25 and 0.2 <= p[2] <= 0.75
+        assert np.arccos(-quat_to_matrix(g.orientation)[2, 2]) <= 0.5 + 1e-9
+        assert reach_check(p, iiwa).reachable
+    panda = fixed_goals(10, seed=0)
+    assert all(np.linalg.norm(np.subtract(a.position, b.position)) > 1e-3
+               for a, b in zip(goals, panda))
+
+
+def test_builtin_goals_must_fit_the_robot(tmp_path):
+    from hmppi_ros.experiments.scenarios import run_experiment
+    with pytest.raises(ValueError, match='fixed base, robot "mobile" is mobile'):
+        run_experiment('compare', config='mobile', out_dir=tmp_path, runner_factory=object)
+    with pytest.raises(ValueError, match='mobile base, robot "iiwa" is not mobile'):
+        run_experiment('mobile', config='iiwa', out_dir=tmp_path, runner_factory=object)
 
 
 # ---------------------------------------------------------------------------------- lock-step

@@ -25,8 +25,10 @@ def build_parser(prog='hmppi experiment'):
         'stack with --ros) and write DIR/results.json, DIR/report.md and PNG plots.')
     p.add_argument('name', choices=sorted(EXPERIMENTS),
                    help='; '.join(f'{k}: {v.description}' for k, v in sorted(EXPERIMENTS.items())))
-    p.add_argument('--config', help='ROS parameter YAML (default: the experiment\'s, '
-                   'config/fixed_base.yaml or config/mobile_base.yaml); fixed/mobile work too')
+    p.add_argument('--config', help='the robot\'s node config: fixed, mobile, iiwa (config/'
+                   'fixed_base.yaml, config/mobile_base.yaml, config/iiwa.yaml) or a ROS '
+                   'parameter YAML FILE; default: the experiment\'s (fixed, or mobile for '
+                   'mobile); the built-in goals are drawn for its robot')
     p.add_argument('--goals', help='YAML goal file replacing the built-in goals: a list of '
                    '{position: [x,y,z], orientation: [qx,qy,qz,qw], pushes: [{time, force, '
                    'duration, link}], timeout}')

@@ -3,7 +3,12 @@
 Goal files (DESIGN §3) are YAML lists of
 ``{position: [x, y, z], orientation: [qx, qy, qz, qw], pushes: [...], timeout: s}``, each push
 ``{time: s, force: [fx, fy, fz], duration: s, link: name}`` (``torque`` optional), with the push
-time in sim seconds after the goal is issued. An optional ``name`` labels a goal in the report.
+time in sim seconds after the goal is issued; a push without ``link`` acts on the robot's end
+effector. An optional ``name`` labels a goal in the report.
+
+The built-in goal sets are drawn per robot from its description (ready pose, limits, arm
+mount): every goal is the hand pose of a joint configuration, so it is reachable by
+construction, whatever the arm.
 """
 
 from dataclasses import dataclass, field
@@ -14,7 +19,8 @@ from typing import List, Optional
 import numpy as np
 import yaml
 
-from ..core.config import Q_MAX, Q_MIN, READY_Q
+from ..core.description import load_robot
+from ..core.rotations import matrix_to_quat
 
 
 class GoalFileError(ValueError):
@@ -28,14 +34,14 @@ class Push:
     :param time: start, sim seconds after the goal is issued
     :param force: ``(3,)`` force in the world frame, N
     :param duration: how long it acts, s
-    :param link: link name
+    :param link: link name ('': the robot's end effector)
     :param torque: ``(3,)`` torque in the world frame, N*m
     """
 
     time: float
     force: List[float]
     duration: float = 0.2
-    link: str = 'panda_hand'
+    link: str = ''
     torque: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     def to_dict(self):
@@ -129,8 +135,8 @@ def parse_push(entry, where):
     for key in ('time', 'force'):
         if key not in entry:
             raise GoalFileError(f'{where}: missing "{key}"')
-    link = entry.get('link', 'panda_hand')
-    if not isinstance(link, str) or not link:
+    link = entry.get('link', '')
+    if not isinstance(link, str):
         raise GoalFileError(f'{where}.link: expected a link name (got {link!r})')
     return Push(time=_number(entry['time'], f'{where}.time', lo=0.0),
                 force=_vector(entry['force'], 3, f'{where}.force'),
@@ -211,41 +217,77 @@ def dump_goals(goals, path):
     Path(path).write_text(yaml.safe_dump([g.to_dict() for g in goals], sort_keys=False))
 
 
+def with_link(goals, link):
+    """Return the goals with every push that names no link aimed at ``link``.
+
+    :param goals: list of :class:`Goal`
+    :param link: the link (the robot's end effector)
+    """
+    out = []
+    for g in goals:
+        pushes = [Push(p.time, list(p.force), p.duration, p.link or link, list(p.torque))
+                  for p in g.pushes]
+        out.append(Goal(list(g.position), list(g.orientation), pushes, g.timeout, g.name))
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # Built-in goal sets.
 
-def _kinematics():
-    """Return a float64 Panda FK (imported lazily: it parses the URDF)."""
+# Joint-space spread of the goal draws around the ready pose, rad: larger on the joints that
+# move the hand far (1, 2, 4 of a shoulder-elbow-wrist arm), smaller on the wrist. Arms with
+# another joint count draw DEFAULT_SPREAD on every joint.
+SPREAD_7DOF = (0.8, 0.5, 0.4, 0.7, 0.4, 0.5, 0.6)
+DEFAULT_SPREAD = 0.5
+
+
+def _robot(robot):
+    return robot if hasattr(robot, 'joints') else load_robot(robot)
+
+
+def _kinematics(robot='fixed', arm_mount=None):
+    """Return a float64 FK of ``robot`` (imported lazily: it parses the URDF)."""
     import torch
 
-    from ..core.robot import PandaKinematics
-    return PandaKinematics(dtype=torch.float64)
+    from ..core.robot import ArmKinematics
+    return ArmKinematics(_robot(robot), dtype=torch.float64, arm_mount=arm_mount)
 
 
-def ee_pose_of(q, kin=None):
+def ee_pose_of(q, kin=None, robot='fixed'):
     """End-effector pose of a fixed-base arm configuration.
 
-    :param q: ``(7,)`` joint positions, rad
-    :param kin: optional :class:`PandaKinematics` (float64)
+    :param q: ``(n,)`` joint positions, rad
+    :param kin: optional :class:`~hmppi_ros.core.robot.ArmKinematics` (float64)
+    :param robot: robot name or description (when ``kin`` is None)
     :returns: ``(position (3,), quaternion xyzw (4,), rotation (3, 3))``
     """
     import torch
 
-    from ..core.robot import matrix_to_quat
-    kin = kin or _kinematics()
+    kin = kin or _kinematics(robot)
     p, r = kin.forward(torch.as_tensor(np.asarray(q, dtype=float)[None], dtype=torch.float64))
     rot = r[0].numpy()
     return p[0].numpy(), matrix_to_quat(rot), rot
 
 
-def fixed_goals(n=10, seed=0, min_dist=0.2, max_dist=0.5, max_tilt=0.5, timeout=None):
+def spread_of(robot):
+    """Joint-space spread of the built-in goal draws for ``robot``, rad, ``(n,)``.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    """
+    if robot.n_joints == len(SPREAD_7DOF):
+        return np.asarray(SPREAD_7DOF)
+    return np.full(robot.n_joints, DEFAULT_SPREAD)
+
+
+def fixed_goals(n=10, seed=0, min_dist=0.2, max_dist=0.5, max_tilt=0.5, timeout=None,
+                robot='fixed'):
     """Seeded reachable fixed-base goals: FK of joint configurations near the ready pose.
 
-    Joint configurations are drawn around :data:`READY_Q` and kept when the hand lies
-    ``min_dist``-``max_dist`` from its start position, in front of the robot (x >= 0.25 m) at
-    0.2-0.75 m height, points within
-    ``max_tilt`` of straight down, and every joint keeps 10 % of its range from the limits, so
-    each goal is reachable by construction.
+    Joint configurations are drawn around the robot's ready pose (:func:`spread_of`) and kept
+    when the hand lies ``min_dist``-``max_dist`` from its start position, in front of the
+    robot (x >= 0.25 m) at 0.2-0.75 m height, points within ``max_tilt`` of straight down, and
+    every joint keeps 10 % of its range from the limits, so each goal is reachable by
+    construction.
 
     :param n: number of goals
     :param seed: random seed
@@ -253,24 +295,25 @@ def fixed_goals(n=10, seed=0, min_dist=0.2, max_dist=0.5, max_tilt=0.5, timeout=
     :param max_dist: largest distance from the start hand position, m
     :param max_tilt: largest angle between the hand's z axis and straight down, rad
     :param timeout: per-goal timeout, s (None: the experiment's default)
-    :returns: list of :class:`Goal`
+    :param robot: robot name or description (a fixed-base arm)
+    :returns: list of :class:`Goal`, named ``<robot>0``, ``<robot>1``, ...
     """
-    kin = _kinematics()
+    robot = _robot(robot)
+    kin = _kinematics(robot)
     rng = np.random.default_rng(seed)
-    ready = np.asarray(READY_Q)
-    q_min, q_max = np.asarray(Q_MIN), np.asarray(Q_MAX)
+    ready = np.asarray(robot.ready_q)
+    q_min, q_max = np.asarray(robot.q_min), np.asarray(robot.q_max)
     span = q_max - q_min
     lo, hi = q_min + 0.1 * span, q_max - 0.1 * span
     start, _, _ = ee_pose_of(ready, kin)
-    # Larger spread on the joints that move the hand far (1, 2, 4), small on the wrist.
-    spread = np.array([0.8, 0.5, 0.4, 0.7, 0.4, 0.5, 0.6])
+    spread = spread_of(robot)
     goals = []
     tries = 0
     while len(goals) < n:
         tries += 1
         if tries > 100000:  # pragma: no cover - the acceptance region is large
             raise RuntimeError('could not draw enough reachable goals')
-        q = ready + rng.uniform(-1.0, 1.0, 7) * spread
+        q = ready + rng.uniform(-1.0, 1.0, robot.n_joints) * spread
         if np.any(q < lo) or np.any(q > hi):
             continue
         p, quat, rot = ee_pose_of(q, kin)
@@ -283,7 +326,7 @@ def fixed_goals(n=10, seed=0, min_dist=0.2, max_dist=0.5, max_tilt=0.5, timeout=
         if p[0] < 0.25 or math.hypot(p[0], p[1]) < 0.3 or not (0.2 <= p[2] <= 0.75):
             continue
         goals.append(Goal(position=[float(x) for x in p], orientation=[float(x) for x in quat],
-                          timeout=timeout, name=f'fixed{len(goals)}'))
+                          timeout=timeout, name=f'{robot.name}{len(goals)}'))
     return goals
 
 
@@ -296,22 +339,27 @@ def hand_down_quat(yaw):
     return [math.cos(yaw / 2.0), math.sin(yaw / 2.0), 0.0, 0.0]
 
 
-def mobile_goals(n=5, seed=0, min_dist=1.0, max_dist=3.0, timeout=None):
+def mobile_goals(n=5, seed=0, min_dist=1.0, max_dist=3.0, timeout=None, robot='mobile'):
     """Seeded mobile-base goals 1-3 m from the start hand position, outside the arm's reach.
 
     Horizontal distance from the arm base at the start is at least ``min_dist`` + the arm's
-    start offset, so no goal can be reached without moving the base (the Panda reaches 0.855 m).
+    start offset, so no goal can be reached without moving the base (min_dist is beyond the
+    arm's reach).
 
     :param n: number of goals
     :param seed: random seed
     :param min_dist: smallest horizontal distance from the start hand position, m
     :param max_dist: largest horizontal distance from the start hand position, m
     :param timeout: per-goal timeout, s
+    :param robot: robot name or description (an arm on a mobile base; base at the origin)
     :returns: list of :class:`Goal`
     """
+    robot = _robot(robot)
     rng = np.random.default_rng(seed)
-    # Start hand position of the ready pose on the base (arm mount 0.34 m high).
-    start = np.array([0.307, 0.0])
+    # Start hand position of the ready pose on the base at the origin, facing +x, to the mm
+    # (the Panda's (0.307, 0.0), as this set has always been drawn).
+    start = np.round(ee_pose_of(robot.ready_q, robot=robot)[0][:2]
+                     + np.asarray(robot.arm_mount[:2]), 3)
     goals = []
     while len(goals) < n:
         bearing = rng.uniform(-0.6 * math.pi, 0.6 * math.pi)
@@ -323,19 +371,19 @@ def mobile_goals(n=5, seed=0, min_dist=1.0, max_dist=3.0, timeout=None):
         yaw = rng.uniform(-math.pi / 2, math.pi / 2)
         goals.append(Goal(position=[float(xy[0]), float(xy[1]), float(z)],
                           orientation=hand_down_quat(yaw), timeout=timeout,
-                          name=f'mobile{len(goals)}'))
+                          name=f'{robot.name}{len(goals)}'))
     return goals
 
 
 def push_schedule(magnitudes=(10.0, 20.0, 30.0, 40.0, 50.0, 60.0), lateral=(20.0, 40.0),
-                  time=0.4, duration=0.2, link='panda_hand'):
+                  time=0.4, duration=0.2, link=''):
     """The default pushes: downward ones of each magnitude, then lateral ones.
 
     :param magnitudes: downward force magnitudes, N
     :param lateral: lateral (+y) force magnitudes, N
     :param time: start, s after the goal is issued (during the motion)
     :param duration: length of each push, s
-    :param link: pushed link
+    :param link: pushed link ('': the robot's end effector)
     :returns: list of ``(label, Push)``
     """
     out = [(f'down{int(m)}N', Push(time=time, force=[0.0, 0.0, -float(m)], duration=duration,

@@ -24,7 +24,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..core.config import ConfigError, from_params, load_all, NODE_CONFIGS, to_params
+from ..core.config import ConfigError, from_params, load_all, NODE_CONFIGS, robot_of, to_params
 from . import metrics
 
 MODES = ('hierarchical', 'single_level')
@@ -45,7 +45,7 @@ def merge_params(base, override):
 def load_configs(config='fixed', overrides=None):
     """Load the sim, planner and controller configs from one file, with validated overrides.
 
-    :param config: ``fixed``, ``mobile`` or a path to a ROS parameter YAML file
+    :param config: ``fixed``, ``mobile``, ``iiwa`` or a path to a ROS parameter YAML file
     :param overrides: ``{node_name: {param: value}}`` applied on top of the file
     :returns: ``(SimConfig, PlannerConfig, ControllerConfig)``
     """
@@ -60,7 +60,57 @@ def load_configs(config='fixed', overrides=None):
         if node in overrides:
             params = merge_params(to_params(cfgs[i]), overrides[node])
             cfgs[i] = from_params(NODE_CONFIGS[node], params, f'{path} + overrides')
+    robots = {c.robot for c in cfgs}
+    if len(robots) > 1:
+        raise ConfigError(f'{path}: the nodes name different robots ({", ".join(sorted(robots))})')
     return tuple(cfgs)
+
+
+def hand_kinematics(robot, arm_mount=None):
+    """Float64 forward kinematics of a robot's hand (the reference deviation, start poses).
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    :param arm_mount: ``(3,)`` arm base in the base frame (mobile); default the description's
+    """
+    import torch
+
+    from ..core.robot import ArmKinematics
+    return ArmKinematics(robot, dtype=torch.float64, arm_mount=arm_mount)
+
+
+class TrialRunner:
+    """What every trial runner shares: configs, mode, seed, the robot and its hand FK.
+
+    :param config: ``fixed``, ``mobile``, ``iiwa`` or a ROS parameter YAML file (the nodes')
+    :param mode: ``hierarchical`` or ``single_level``
+    :param overrides: ``{node_name: {param: value}}`` applied on top of the file
+    :param seed: base seed
+    """
+
+    def __init__(self, config='fixed', mode='hierarchical', overrides=None, seed=0):
+        if mode not in MODES:
+            raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
+        self.mode = mode
+        self.seed = int(seed)
+        self.sim_cfg, self.planner_cfg, self.ctrl_cfg = load_configs(config, overrides)
+        self.planner_cfg.mode = mode
+        self.robot = robot_of(self.sim_cfg)
+        self.mobile = self.robot.mobile
+        self.dt = 1.0 / self.sim_cfg.physics_rate
+        self._kin = None
+
+    def kinematics(self):
+        """FK used to put the joint-space reference into EE space (float64, lazy)."""
+        if self._kin is None:
+            self._kin = hand_kinematics(self.robot, self.planner_cfg.arm_mount)
+        return self._kin
+
+    def push_link(self, push):
+        """Return the link a push acts on (an empty ``link`` is the robot's end effector).
+
+        :param push: :class:`~hmppi_ros.experiments.goals.Push`
+        """
+        return push.link or self.robot.ee_link
 
 
 def tick_divisor(physics_rate, rate, what):
@@ -83,8 +133,8 @@ class TrialRecord:
     """Everything one lock-step trial recorded; ``series`` holds per-physics-step arrays.
 
     Series keys: ``t`` (s), ``ee_pos`` (N,3), ``ee_quat`` (N,4), ``pos_err`` (m), ``ori_err``
-    (rad), ``q``, ``qd`` (N,7), ``tau`` (N,7, applied over the step), ``base`` (N,3; fixed base:
-    zeros), ``ref_q`` (N,7) and ``ref_base`` (N,3): the reference in force at each step,
+    (rad), ``q``, ``qd`` (N,n), ``tau`` (N,n, applied over the step), ``base`` (N,3; fixed base:
+    zeros), ``ref_q`` (N,n) and ``ref_base`` (N,3): the reference in force at each step,
     ``ref_dev`` (m): EE distance to the reference's EE position, ``push`` (bool: a wrench acts).
     """
 
@@ -175,10 +225,10 @@ def _median(x):
     return float(np.median(x)) if len(x) else None
 
 
-class LockstepRunner:
+class LockstepRunner(TrialRunner):
     """Run goal-reaching trials of the hierarchical stack or the single-level baseline.
 
-    :param config: ``fixed``, ``mobile`` or a ROS parameter YAML file (the nodes' file)
+    :param config: ``fixed``, ``mobile``, ``iiwa`` or a ROS parameter YAML file (the nodes')
     :param mode: ``hierarchical`` or ``single_level``
     :param overrides: ``{node_name: {param: value}}`` applied on top of the file
     :param seed: base seed; trial ``i`` seeds the planner with ``seed + i`` and the controller
@@ -186,30 +236,12 @@ class LockstepRunner:
     """
 
     def __init__(self, config='fixed', mode='hierarchical', overrides=None, seed=0):
-        if mode not in MODES:
-            raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
-        self.mode = mode
-        self.seed = int(seed)
-        self.sim_cfg, self.planner_cfg, self.ctrl_cfg = load_configs(config, overrides)
-        self.planner_cfg.mode = mode
-        self.mobile = self.sim_cfg.robot == 'mobile'
+        super().__init__(config, mode, overrides, seed)
         rate = self.sim_cfg.physics_rate
-        self.dt = 1.0 / rate
         self.plan_div = tick_divisor(rate, self.planner_cfg.rate, 'planner')
         self.ctrl_div = tick_divisor(rate, self.ctrl_cfg.rate, 'controller')
-        self._kin = None
 
     # ----------------------------------------------------------------------------------------
-    def kinematics(self):
-        """FK used to put the joint-space reference into EE space (float64, lazy)."""
-        if self._kin is None:
-            import torch
-
-            from ..core.robot import PandaKinematics
-            mount = self.planner_cfg.arm_mount if self.mobile else (0.0, 0.0, 0.0)
-            self._kin = PandaKinematics(arm_mount=mount, dtype=torch.float64)
-        return self._kin
-
     def make_world(self):
         """Create a fresh simulated world (DIRECT, no GUI)."""
         from ..sim.world import World
@@ -298,16 +330,17 @@ class LockstepRunner:
         last_push_end = max([0.0] + [b for _, b in push_windows])
         snap_div = None if not snapshot_every else max(1, int(round(snapshot_every / self.dt)))
 
+        nj = self.robot.n_joints
         rec = {k: np.zeros((n_max, w)) for k, w in (
-            ('ee_pos', 3), ('ee_quat', 4), ('q', 7), ('qd', 7), ('tau', 7), ('base', 3),
-            ('ref_q', 7), ('ref_base', 3))}
+            ('ee_pos', 3), ('ee_quat', 4), ('q', nj), ('qd', nj), ('tau', nj), ('base', 3),
+            ('ref_q', nj), ('ref_base', 3))}
         t_rec = np.zeros(n_max)
         push_rec = np.zeros(n_max, dtype=bool)
         planner_ms, ctrl_ms, torque_ms, planner_cpu, ctrl_cpu, action_t = [], [], [], [], [], []
         ticks = {'physics': 0, 'planner': 0, 'controller': 0}
         snapshots = []
 
-        tau = np.zeros(7)
+        tau = np.zeros(nj)
         twist = np.zeros(3)
         reference = None
         ok_since = None
@@ -317,7 +350,7 @@ class LockstepRunner:
             t = k * self.dt
             for s, p in zip(push_steps, pushes):
                 if s == k:
-                    world.push(p.link, p.force, p.torque, p.duration)
+                    world.push(self.push_link(p), p.force, p.torque, p.duration)
             state = world.state()
             new_action = False
             if k % self.plan_div == 0:
@@ -415,7 +448,7 @@ class LockstepRunner:
 def reference_deviation(kin, series, mobile):
     """EE distance between the measured hand and the hand of the reference, per sample, m.
 
-    :param kin: float64 :class:`PandaKinematics` (with the arm mount when mobile)
+    :param kin: float64 :class:`~hmppi_ros.core.robot.ArmKinematics` (:func:`hand_kinematics`)
     :param series: dict with ``ee_pos``, ``ref_q`` and ``ref_base``
     :param mobile: compose the reference's base pose (eq. 7)
     """
@@ -430,16 +463,15 @@ def reference_deviation(kin, series, mobile):
 def add_goal_marker(world, position, radius=0.03):
     """Show the goal as a green ball in the snapshots, like the report's figure 4.
 
-    The World API has no marker call, so this adds a visual-only body (no collision shape,
-    no mass: it cannot touch the robot) through the world's PyBullet client.
+    A visual-only body (no collision, no mass: it cannot touch the robot), added through the
+    world's own API so this layer never calls PyBullet; a world without markers draws none.
 
-    :param world: the :class:`World`
+    :param world: the :class:`~hmppi_ros.sim.world.World`
     :param position: ``(3,)`` goal position, m
     :param radius: ball radius, m
+    :returns: the marker's id, or None
     """
-    import pybullet as pb
-    cid = world.client_id
-    shape = pb.createVisualShape(pb.GEOM_SPHERE, radius=radius, rgbaColor=[0.1, 0.8, 0.2, 0.8],
-                                 physicsClientId=cid)
-    return pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape,
-                              basePosition=[float(x) for x in position], physicsClientId=cid)
+    add = getattr(world, 'add_marker', None)
+    if add is None:
+        return None
+    return add([float(x) for x in position], radius=radius, rgba=(0.1, 0.8, 0.2, 0.8))

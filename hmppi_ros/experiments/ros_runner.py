@@ -24,8 +24,9 @@ import numpy as np
 import yaml
 
 from ..core.config import to_params
+from ..core.rotations import matrix_to_quat
 from . import metrics
-from .lockstep import load_configs, MODES, reference_deviation, TrialRecord
+from .lockstep import reference_deviation, TrialRecord, TrialRunner
 
 STARTUP_TIMEOUT = 120.0   # wall s: torch import + discovery on a loaded 2-core machine
 WALL_FACTOR = 20.0        # give up when sim time runs this much slower than wall time
@@ -46,10 +47,10 @@ def nest(flat):
     return out
 
 
-class RosRunner:
+class RosRunner(TrialRunner):
     """Goal-reaching trials over the ROS stack; same interface as :class:`LockstepRunner`.
 
-    :param config: ``fixed``, ``mobile`` or a ROS parameter YAML file
+    :param config: ``fixed``, ``mobile``, ``iiwa`` or a ROS parameter YAML file
     :param mode: ``hierarchical`` or ``single_level``
     :param overrides: ``{node_name: {param: value}}``
     :param seed: base seed
@@ -58,38 +59,19 @@ class RosRunner:
 
     def __init__(self, config='fixed', mode='hierarchical', overrides=None, seed=0,
                  log_dir=None):
-        if mode not in MODES:
-            raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
-        self.mode = mode
-        self.seed = int(seed)
-        self.sim_cfg, self.planner_cfg, self.ctrl_cfg = load_configs(config, overrides)
-        self.planner_cfg.mode = mode
-        self.mobile = self.sim_cfg.robot == 'mobile'
-        self.dt = 1.0 / self.sim_cfg.physics_rate
+        super().__init__(config, mode, overrides, seed)
         self._tmp = tempfile.TemporaryDirectory(prefix='hmppi_ros_exp_')
         self.log_dir = Path(log_dir or self._tmp.name)
-        self._kin = None
         self.start_pose = self._start_pose()
 
     def close(self):
         """Remove the temporary folder."""
         self._tmp.cleanup()
 
-    def kinematics(self):
-        """FK for the reference deviation (float64, lazy)."""
-        if self._kin is None:
-            import torch
-
-            from ..core.robot import PandaKinematics
-            mount = self.planner_cfg.arm_mount if self.mobile else (0.0, 0.0, 0.0)
-            self._kin = PandaKinematics(arm_mount=mount, dtype=torch.float64)
-        return self._kin
-
     def _start_pose(self):
         """Hand pose at the initial state: the planner's goal until the trial's goal is sent."""
         import torch
 
-        from ..core.robot import matrix_to_quat
         q = torch.as_tensor([self.sim_cfg.initial_q], dtype=torch.float64)
         base = (torch.as_tensor([self.sim_cfg.initial_base], dtype=torch.float64)
                 if self.mobile else None)
@@ -191,7 +173,8 @@ class _Trial:
     def on_ref(self, msg):
         from ..ros import msgs
         try:
-            self.ref = msgs.trajectory_to_reference(msg)
+            r = self.r.robot
+            self.ref = msgs.trajectory_to_reference(msg, r.joints, r.base_joint_names)
             self.references += 1
         except ValueError:
             pass
@@ -209,7 +192,7 @@ class _Trial:
             return
         t = msgs.to_sec(msg.header.stamp)
         pos, quat = msgs.pose_arrays(msg)
-        q, qd, effort = msgs.joint_state_arrays(self.js)[:3]
+        q, qd, effort = msgs.joint_state_arrays(self.js, self.r.robot.joints)
         base = np.zeros(3)
         if self.r.mobile and self.odom is not None:
             base = np.asarray(msgs.odometry_arrays(self.odom)[0], dtype=float)
@@ -326,7 +309,7 @@ class _Trial:
                   Parameter('push.torque', Parameter.Type.DOUBLE_ARRAY,
                             [float(v) for v in push.torque]),
                   Parameter('push.duration', Parameter.Type.DOUBLE, float(push.duration)),
-                  Parameter('push.link', Parameter.Type.STRING, push.link)]
+                  Parameter('push.link', Parameter.Type.STRING, self.r.push_link(push))]
         fut = pc.set_parameters(params)
         obs.spin_until(fut.done, 5.0)
         if not hasattr(self, '_push_client'):

@@ -16,8 +16,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..core.config import robot_of
 from . import goals as goals_mod
 from . import report as rp
+from .lockstep import load_configs
 
 MODES_ALL = ('hierarchical', 'single_level')
 
@@ -38,15 +40,17 @@ class Experiment:
 
     :param name: CLI name
     :param description: one line for the report
-    :param config: ``fixed`` / ``mobile`` / a file
+    :param config: ``fixed`` / ``mobile`` / ``iiwa`` / a file (default of ``--config``)
     :param modes: modes run on every goal
     :param timeout: default per-trial timeout, sim s
-    :param make_goals: ``f(seed) -> [Goal]`` built-in goal set
+    :param make_goals: ``f(seed, robot) -> [Goal]`` built-in goal set for the config's robot
     :param expand: ``f(goals) -> [Goal]`` applied to a goal file's goals (e.g. add pushes)
     :param snapshot_trials: which goal indices get snapshot strips
     :param snapshot_every: render interval, sim s
     :param overrides: ``{node: {param: value}}`` on top of the config file
     :param settle: sim seconds kept after reaching (plots)
+    :param mobile_base: the built-in goals are for an arm on a mobile base (True) or a fixed
+        one (False)
     """
 
     name: str
@@ -60,11 +64,12 @@ class Experiment:
     snapshot_every: float = 0.1
     overrides: dict = field(default_factory=dict)
     settle: float = 0.3
+    mobile_base: bool = False
 
 
-def _push_goals(seed, n_goals=2):
+def _push_goals(seed, robot, n_goals=2):
     """Built-in push set: each default push applied to each of ``n_goals`` fixed goals."""
-    return expand_pushes(goals_mod.fixed_goals(n_goals, seed))
+    return expand_pushes(goals_mod.fixed_goals(n_goals, seed, robot=robot))
 
 
 def expand_pushes(goals):
@@ -97,10 +102,10 @@ EXPERIMENTS = {
         name='compare',
         description='single-level STORM vs hierarchical MPPI on the same fixed-base goals',
         config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
-        make_goals=lambda seed: goals_mod.fixed_goals(10, seed)),
+        make_goals=lambda seed, robot: goals_mod.fixed_goals(10, seed, robot=robot)),
     'push': Experiment(
         name='push',
-        description='pushes on panda_hand during the motion (downward 10-60 N and lateral, '
+        description='pushes on the hand during the motion (downward 10-60 N and lateral, '
                     '0.2 s), both modes',
         config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
         make_goals=_push_goals, expand=expand_pushes),
@@ -108,8 +113,8 @@ EXPERIMENTS = {
         name='mobile',
         description='mobile base: goals 1-3 m away, outside the arm\'s reach from the start',
         config='mobile', modes=('hierarchical',), timeout=40.0,
-        make_goals=lambda seed: goals_mod.mobile_goals(10, seed),
-        snapshot_trials=(0, 1), snapshot_every=0.25),
+        make_goals=lambda seed, robot: goals_mod.mobile_goals(10, seed, robot=robot),
+        snapshot_trials=(0, 1), snapshot_every=0.25, mobile_base=True),
 }
 
 
@@ -238,7 +243,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     """Run an experiment and write its outputs.
 
     :param name: ``compare``, ``push`` or ``mobile``
-    :param config: config file or ``fixed``/``mobile`` (default: the experiment's)
+    :param config: config file or ``fixed``/``mobile``/``iiwa`` (default: the experiment's)
     :param goals_file: YAML goal file replacing the built-in set
     :param out_dir: output folder (default ``results/<name>``)
     :param seed: base seed (goal set and planner/controller noise)
@@ -263,14 +268,21 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     merged = {k: dict(v) for k, v in exp.overrides.items()}
     for node, params in (overrides or {}).items():
         merged.setdefault(node, {}).update(params)
+    robot = robot_of(load_configs(config, merged)[0], str(config))
     if goals_file:
         goal_list = goals_mod.load_goals(goals_file)
         if exp.expand is not None:
             goal_list = exp.expand(goal_list)
-        snap_idx = _push_snapshot_index(goal_list) if name == 'push' else exp.snapshot_trials
     else:
-        goal_list = exp.make_goals(seed)
-        snap_idx = _push_snapshot_index(goal_list) if name == 'push' else exp.snapshot_trials
+        if robot.mobile != exp.mobile_base:
+            raise ValueError(f'experiment {name}: the built-in goals are for an arm on '
+                             f'{"a mobile" if exp.mobile_base else "a fixed"} base, robot '
+                             f'"{robot.name}" is {"" if robot.mobile else "not "}mobile; '
+                             'give --goals FILE or another --config')
+        goal_list = exp.make_goals(seed, robot)
+    # Pushes that name no link act on this robot's end effector (recorded as such).
+    goal_list = goals_mod.with_link(goal_list, robot.ee_link)
+    snap_idx = _push_snapshot_index(goal_list) if name == 'push' else exp.snapshot_trials
     if max_goals:
         goal_list = goal_list[:max_goals]
         if name == 'push':
@@ -442,7 +454,7 @@ def plot_push_summary(trials, path):
     axes[1].set_ylabel('max EE distance to reference [cm]')
     axes[1].set_yscale('log')
     axes[0].legend(fontsize=7)
-    fig.suptitle('Push recovery (0.2 s pushes on panda_hand)')
+    fig.suptitle('Push recovery (0.2 s pushes on the hand)')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
