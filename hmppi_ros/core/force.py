@@ -1,0 +1,412 @@
+"""Force-attending manipulation: a hybrid force/motion law for eq. 1 and a stroke cost term.
+
+The design (docs/force.md; issue 12) splits the work by level, as the report splits reaching:
+
+- **Planner** (STORM, 10 Hz): plans the stroke *on* the surface. :class:`WipePathCost` pulls
+  the hand, at every rollout step ``h``, onto the point the path reference reaches at that
+  step's time, ``p(t0 + t_h)`` (not one goal for the whole horizon, so corners are seen coming),
+  with the tool pointing into the surface; on the mobile base it also pulls the base along the
+  path at a fixed offset from the hand, so the base travels with the stroke.
+- **Controller** (Energy-MPPI, 200 Hz): tracks that reference in joint space, unchanged.
+- **Eq. 1 becomes hybrid** (:class:`HybridForceLaw`): the motion command of eq. 1 (MPPI
+  acceleration plus the PD on the integrated desired state) keeps every task direction except
+  the surface normal ``n``; along ``n`` a force loop takes over,
+
+  ``tau = M a_m - J^T Lambda e e^T J a_m + J^T e (-f_cmd - Lambda_e d_n v_n) + C qd + g``
+
+  with ``a_m = qdd_d + Kp (q_d - q) + Kd (qd_d - qd)`` (acceleration-space PD, as
+  :mod:`~hmppi_ros.core.computed_torque`), ``J`` the 6 x n hand Jacobian, ``Lambda = (J M^-1
+  J^T)^-1`` the task-space inertia, ``e = [n; 0]``, ``Lambda_e = e^T Lambda e``, ``v_n`` the
+  hand's normal velocity. The first correction removes the normal component of the motion
+  command's task acceleration in a dynamically consistent way (the other five task
+  accelerations and the null space are untouched); the second is the feed-forward ``J^T F_d``
+  the issue asks for plus a PI on the measured normal force and a normal damping:
+
+  ``f_cmd = f_sp + k_p (f_sp - f_meas) + k_i int (f_sp - f_meas) dt``.
+
+  Gravity is in ``g(q)`` (the hand's weight is carried by the arm, so the force on the table is
+  ``f_cmd`` at rest). Nothing is pressed open loop: before the first touch the normal loop is a
+  velocity loop, ``a_n = k_v (-v_app - v_n)``, that lowers the tool at ``approach_speed`` until
+  the wrist sensor reads ``touch_threshold``; then the set point ramps from the touch force to
+  the task's force. If the sensed force stays below ``release_threshold`` for ``release_time``
+  the loop goes back to the slow descent, so a lost contact is found again.
+
+The force loop runs with the controller (200 Hz, zero-order hold). With the soft tool contact
+of :mod:`~hmppi_ros.sim.contact` (3e4 N/m) the contact mode is about 17 Hz, well inside it;
+force.md measured a proportional gain of 1 fine, 2 marginal, 4 unstable at that hold.
+
+Everything here is numpy (per-tick, one state) except :class:`WipePathCost` (batched torch).
+Symbols beside the equations: ``f_sp`` set point, ``f_meas`` sensed normal force, ``n`` the
+surface normal in the arm base frame.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+import torch
+
+from .costs import CostTerm, register_cost
+
+FREE = 'free'           # eq. 1 as it is: no force loop (moving to the hover pose)
+APPROACH = 'approach'   # normal velocity loop lowering the tool until touch
+CONTACT = 'contact'     # normal force loop
+MODES = (FREE, APPROACH, CONTACT)
+
+
+@dataclass
+class ForceControlConfig:
+    """Gains and thresholds of the normal force loop (:class:`ForceRegulator`).
+
+    :param force_kp: ``k_p``, proportional gain on the force error (N/N)
+    :param force_ki: ``k_i``, integral gain, 1/s
+    :param integral_limit: clamp of the integral term, N
+    :param normal_damping: ``d_n``, acceleration-space damping along the normal in contact, 1/s
+    :param approach_speed: ``v_app``, descent speed before the first touch, m/s
+    :param approach_gain: ``k_v``, velocity-loop gain of the descent, 1/s
+    :param touch_threshold: sensed normal force that counts as touching, N (force.md: 0.5 N
+        triggered on inertial readings in free air, 3 N did not)
+    :param release_threshold: sensed force below which the contact counts as lost, N
+    :param release_time: how long it must stay below to count, s
+    :param setpoint_ramp: time to ramp the set point from the touch force to the task's, s
+    :param max_force: cap on the commanded normal force, N
+    :param filter_cutoff: cutoff of the first-order low-pass on the sensed force, Hz
+    """
+
+    force_kp: float = 0.5
+    force_ki: float = 5.0
+    integral_limit: float = 15.0
+    normal_damping: float = 40.0
+    approach_speed: float = 0.02
+    approach_gain: float = 40.0
+    touch_threshold: float = 3.0
+    release_threshold: float = 0.5
+    release_time: float = 0.05
+    setpoint_ramp: float = 0.3
+    max_force: float = 60.0
+    filter_cutoff: float = 60.0
+
+    def validate(self):
+        """Check the values; raise ``ValueError`` naming the bad one."""
+        for name in ('force_kp', 'force_ki', 'integral_limit', 'normal_damping',
+                     'approach_gain', 'release_time', 'setpoint_ramp'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'force control: {name} must be >= 0, got {v!r}')
+        for name in ('approach_speed', 'touch_threshold', 'max_force', 'filter_cutoff'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'force control: {name} must be > 0, got {v!r}')
+        if not 0.0 <= self.release_threshold < self.touch_threshold:
+            raise ValueError('force control: release_threshold must lie in [0, touch_threshold)')
+        return self
+
+
+class LowPass:
+    """First-order low-pass ``y += a (x - y)``, ``a = 1 - exp(-2 pi f_c dt)``; starts at the
+    first sample.
+
+    :param cutoff: f_c, Hz
+    :param dt: sample period, s
+    """
+
+    def __init__(self, cutoff, dt):
+        self.a = 1.0 - math.exp(-2.0 * math.pi * float(cutoff) * float(dt))
+        self.y = None
+
+    def __call__(self, x):
+        """Filter one sample and return the output."""
+        x = float(x)
+        self.y = x if self.y is None else self.y + self.a * (x - self.y)
+        return self.y
+
+    def reset(self):
+        """Forget the state."""
+        self.y = None
+
+
+class ForceRegulator:
+    """The normal loop's mode machine and PI (free -> approach -> contact, and back).
+
+    :meth:`update` is called once per command period with the filtered sensed force and the
+    hand's normal velocity; it returns what :meth:`HybridForceLaw.torque` applies along the
+    normal.
+
+    :param cfg: :class:`ForceControlConfig`
+    :param setpoint: ``f_d``, the desired normal force, N (> 0 presses on the surface)
+    """
+
+    def __init__(self, cfg, setpoint):
+        self.cfg = cfg.validate()
+        self.setpoint = float(setpoint)
+        if not (math.isfinite(self.setpoint) and 0.0 < self.setpoint <= cfg.max_force):
+            raise ValueError(f'desired force must lie in (0, {cfg.max_force}] N, got '
+                             f'{setpoint!r}')
+        self.reset()
+
+    def reset(self):
+        """Back to free motion, integral and timers cleared."""
+        self.mode = FREE
+        self.integral = 0.0
+        self.touch_time = None
+        self.first_touch_time = None
+        self.touch_force = 0.0
+        self.low_since = None
+        self.f_cmd = 0.0
+
+    def start_approach(self):
+        """Switch from free motion to the descent (no-op in contact)."""
+        if self.mode == FREE:
+            self.mode = APPROACH
+
+    def release(self):
+        """Leave the surface: back to free motion (the end of a stroke)."""
+        self.mode = FREE
+        self.integral = 0.0
+
+    def current_setpoint(self, t):
+        """The ramped set point ``f_sp`` at time ``t`` (contact mode), N."""
+        if self.touch_time is None:
+            return self.setpoint
+        ramp = self.cfg.setpoint_ramp
+        a = 1.0 if ramp <= 0 else min(1.0, max(0.0, (t - self.touch_time) / ramp))
+        return self.touch_force + a * (self.setpoint - self.touch_force)
+
+    def update(self, t, f_meas, dt):
+        """Advance the mode machine and the PI by one command period.
+
+        :param t: time, s
+        :param f_meas: filtered sensed normal force on the tool, N (> 0: the surface pushes)
+        :param dt: command period, s
+        :returns: ``(mode, f_cmd)``; ``f_cmd`` (N, pressing) is meaningful in contact only
+        """
+        cfg = self.cfg
+        if self.mode == APPROACH and f_meas >= cfg.touch_threshold:
+            self.mode = CONTACT
+            self.touch_time = t
+            self.touch_force = min(float(f_meas), self.setpoint)
+            if self.first_touch_time is None:
+                self.first_touch_time = t
+            self.integral = 0.0
+            self.low_since = None
+        elif self.mode == CONTACT:
+            if f_meas < cfg.release_threshold:
+                if self.low_since is None:
+                    self.low_since = t
+                elif t - self.low_since >= cfg.release_time:
+                    self.mode = APPROACH     # lost the surface: find it again, slowly
+                    self.integral = 0.0
+                    self.touch_time = None
+            else:
+                self.low_since = None
+        if self.mode != CONTACT:
+            self.f_cmd = 0.0
+            return self.mode, 0.0
+        f_sp = self.current_setpoint(t)
+        err = f_sp - f_meas
+        lim = cfg.integral_limit
+        self.integral = min(lim, max(-lim, self.integral + cfg.force_ki * err * dt))
+        f_cmd = f_sp + cfg.force_kp * err + self.integral
+        self.f_cmd = min(cfg.max_force, max(0.0, f_cmd))
+        return self.mode, self.f_cmd
+
+
+class HybridForceLaw:
+    """Eq. 1 with gravity, hybrid: motion in every task direction but the normal, force along it.
+
+    :param model: dynamics model with ``mass_matrix(q)``, ``bias(q, qd)`` and
+        ``hand_jacobian(q) -> (J_linear (3, n), J_angular (3, n))`` in the arm base frame
+        (:class:`~hmppi_ros.sim.dynamics.PyBulletDynamics`)
+    :param kp: ``(n,)`` acceleration-space stiffness, 1/s^2 (``ComputedTorque.kp``)
+    :param kd: ``(n,)`` acceleration-space damping, 1/s
+    :param tau_max: ``(n,)`` torque limits, N*m
+    :param cfg: :class:`ForceControlConfig`
+    :param damping: Tikhonov term of the task-inertia inverse (near singular postures), 1
+    """
+
+    def __init__(self, model, kp, kd, tau_max, cfg, damping=1e-6):
+        self.model = model
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = np.asarray(kd, dtype=float)
+        self.tau_max = np.asarray(tau_max, dtype=float)
+        self.cfg = cfg.validate()
+        self.damping = float(damping)
+        self.clipped_count = 0
+        self.last = {}
+
+    def motion_acceleration(self, q, qd, q_des, qd_des, qdd_des):
+        """``a_m = qdd_d + Kp (q_d - q) + Kd (qd_d - qd)``, rad/s^2.
+
+        :param q: ``(n,)`` rad
+        :param qd: ``(n,)`` rad/s
+        :param q_des: ``(n,)`` rad
+        :param qd_des: ``(n,)`` rad/s
+        :param qdd_des: ``(n,)`` rad/s^2
+        """
+        return (np.asarray(qdd_des, float) + self.kp * (np.asarray(q_des, float) - q)
+                + self.kd * (np.asarray(qd_des, float) - qd))
+
+    def torque(self, q, qd, q_des, qd_des, qdd_des, mode=FREE, normal=(0.0, 0.0, 1.0),
+               f_cmd=0.0, approach_speed=None):
+        """Joint torques of the hybrid law (module docstring), clipped to ``tau_max``.
+
+        :param q: ``(n,)`` measured positions, rad
+        :param qd: ``(n,)`` measured velocities, rad/s
+        :param q_des: ``(n,)`` desired positions, rad
+        :param qd_des: ``(n,)`` desired velocities, rad/s
+        :param qdd_des: ``(n,)`` desired accelerations, rad/s^2
+        :param mode: ``free`` (plain eq. 1), ``approach`` or ``contact``
+        :param normal: ``(3,)`` unit surface normal (out of the surface) in the arm base frame
+        :param f_cmd: commanded normal force in contact, N (> 0 presses)
+        :param approach_speed: descent speed in approach mode, m/s (default: the config's)
+        :returns: ``(n,)`` N*m
+        """
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        a_m = self.motion_acceleration(q, qd, q_des, qd_des, qdd_des)
+        m = self.model.mass_matrix(q)
+        tau = m @ a_m + self.model.bias(q, qd)
+        info = {'mode': mode}
+        if mode != FREE:
+            jl, ja = self.model.hand_jacobian(q)
+            jac = np.vstack([jl, ja])                                  # (6, n)
+            n = np.asarray(normal, dtype=float)
+            e = np.concatenate([n / np.linalg.norm(n), np.zeros(3)])  # (6,)
+            m_inv_jt = np.linalg.solve(m, jac.T)                       # M^-1 J^T, (n, 6)
+            lam_inv = jac @ m_inv_jt + self.damping * np.eye(6)
+            lam_e = np.linalg.solve(lam_inv, e)                        # Lambda e, (6,)
+            lam_ee = float(e @ lam_e)                                  # Lambda_e, kg
+            v_n = float(e @ (jac @ qd))
+            a_n_cmd = float(e @ (jac @ a_m))
+            # Remove the motion command's normal task acceleration (dynamically consistent).
+            tau = tau - jac.T @ (lam_e * a_n_cmd)
+            if mode == APPROACH:
+                v_ref = -(self.cfg.approach_speed if approach_speed is None
+                          else float(approach_speed))
+                a_n = self.cfg.approach_gain * (v_ref - v_n)
+                tau = tau + jac.T @ (lam_e * a_n)
+            elif mode == CONTACT:
+                force = -float(f_cmd) * e - lam_ee * self.cfg.normal_damping * v_n * e
+                tau = tau + jac.T @ force
+            else:
+                raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+            info.update(v_n=v_n, lambda_n=lam_ee, f_cmd=float(f_cmd))
+        self.last = info
+        clipped = np.clip(tau, -self.tau_max, self.tau_max)
+        if np.any(clipped != tau):
+            self.clipped_count += 1
+        return clipped
+
+
+# ------------------------------------------------------------------------------------------
+# Planner cost: the stroke on the surface.
+
+@dataclass
+class WipePathCostConfig:
+    """Section of the planner's ``wipe_path`` cost term (:class:`WipePathCost`).
+
+    :param enabled: use the term
+    :param weight: overall weight
+    :param position_weight: ``xi``, weight of the hand's distance to its per-step target, 1/m
+    :param orientation_weight: ``zeta``, weight of the rotation error (STORM's row norms)
+    :param base_weight: mobile: weight of the base's distance to its per-step target, 1/m
+    :param yaw_weight: mobile: weight of the base heading error, 1/rad
+    """
+
+    enabled: bool = True
+    weight: float = 1.0
+    position_weight: float = 100.0
+    orientation_weight: float = 15.0
+    base_weight: float = 30.0
+    yaw_weight: float = 10.0
+
+
+@register_cost('wipe_path')
+class WipePathCost(CostTerm):
+    """Per-step stroke targets for the hand (and the base), eq. 20/21 with a moving goal.
+
+    ``c_h = weight * (xi ||p_h - p*_h|| + zeta sum_i ||c_i,h - g_i|| [+ w_b ||b_h - b*_h||
+    + w_y |yaw_h - yaw*|])``: the hand position ``p_h`` at rollout step ``h`` against the path
+    point at the end of that step, ``p*_h = p(t0 + t_h)`` (:meth:`set_targets`), the rotation
+    columns ``c_i`` against those of the tool orientation ``g_i`` (as ``PoseCost``), and on the
+    mobile base the base ``x, y`` against ``b*_h`` and its heading. Unsquared norms, as eq. 21:
+    a sharp minimum the near-greedy update settles into.
+
+    :param cfg: :class:`WipePathCostConfig`
+    :param ctx: :class:`~hmppi_ros.core.costs.CostContext`
+    """
+
+    needs_ee = True
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        self.w_pos = self.weight * float(cfg.position_weight)
+        self.w_rot = self.weight * float(cfg.orientation_weight)
+        self.mobile = bool(ctx.mobile)
+        self.w_base = self.weight * float(cfg.base_weight)
+        self.w_yaw = self.weight * float(cfg.yaw_weight)
+        dt = np.asarray(torch.as_tensor(ctx.dt).cpu(), dtype=float)
+        #: ``(H,)`` end time of each rollout step after the plan's start, s
+        self.step_times = np.cumsum(dt)
+        self.horizon = len(dt)
+        self.targets = None
+        self.set_rotation(np.eye(3))
+        self.base_targets = None
+
+    def set_rotation(self, rotation):
+        """Store the tool orientation ``R_g`` (world).
+
+        :param rotation: ``(3, 3)``
+        """
+        r = self.tensor(np.asarray(rotation, dtype=float))
+        self.g_cols = [r[:, i:i + 1].contiguous() for i in range(3)]
+
+    def set_goal(self, position, rotation):
+        """Planner goal interface: a fixed target for every step (a hold at ``position``).
+
+        :param position: ``(3,)`` tensor, m, world
+        :param rotation: ``(3, 3)`` tensor, world
+        """
+        p = np.asarray(torch.as_tensor(position).cpu(), dtype=float).reshape(3)
+        self.set_targets(np.repeat(p[None], self.horizon, 0))
+        self.set_rotation(np.asarray(torch.as_tensor(rotation).cpu(), dtype=float))
+
+    def set_targets(self, points, base_points=None, base_yaw=0.0):
+        """Store this plan's per-step targets.
+
+        :param points: ``(H, 3)`` hand targets ``p*_h``, world, m
+        :param base_points: ``(H, 2)`` base targets ``b*_h`` (mobile), world, m, or None
+        :param base_yaw: target base heading, rad
+        :raises ValueError: wrong shapes or non-finite values
+        """
+        p = np.asarray(points, dtype=float)
+        if p.shape != (self.horizon, 3) or not np.all(np.isfinite(p)):
+            raise ValueError(f'wipe_path targets must be ({self.horizon}, 3) finite, '
+                             f'got {p.shape}')
+        self.targets = self.tensor(p.T.copy())[:, None, :]              # (3, 1, H)
+        if base_points is not None:
+            b = np.asarray(base_points, dtype=float)
+            if b.shape != (self.horizon, 2) or not np.all(np.isfinite(b)):
+                raise ValueError(f'wipe_path base targets must be ({self.horizon}, 2)')
+            self.base_targets = self.tensor(b)                           # (H, 2)
+            self.base_yaw = float(base_yaw)
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``.
+
+        :param rollout: :class:`~hmppi_ros.core.costs.Rollout` with ``ee`` frames
+            (``(3, K*H)``, sample-major)
+        """
+        k, h = rollout.shape
+        ee = rollout.ee
+        d = ee.p.view(3, k, h) - self.targets
+        cost = self.w_pos * (d * d).sum(0).sqrt()
+        for c, g in zip((ee.x, ee.y, ee.z), self.g_cols):
+            r = c - g
+            cost = cost + self.w_rot * (r * r).sum(0).sqrt().view(k, h)
+        if self.mobile and self.base_targets is not None:
+            b = rollout.base
+            db = b[..., :2] - self.base_targets
+            cost = cost + self.w_base * (db * db).sum(-1).sqrt()
+            cost = cost + self.w_yaw * (b[..., 2] - self.base_yaw).abs()
+        return cost
