@@ -289,16 +289,20 @@ def resolve_world(name_or_path):
 class WorldGeometry:
     """Exact signed distances to a world's primitives, batched in torch.
 
-    Built once per world (and rebuilt when the world changes); every method is one or two
-    vectorised kernels per primitive kind, no loop over points or primitives.
+    Built once per world (and rebuilt when the world changes). Points come as three coordinate
+    tensors of any one shape (the columns layout of the fused FK: ``x, y, z`` each ``(S, N)``
+    with a contiguous last axis), and each primitive kind is one broadcast over a leading
+    primitive axis, ``(P_kind, *shape)``, reduced with one ``amin``: no loop over points or
+    primitives, and no small trailing axis of 3 to reduce over (measured several times slower
+    than these elementwise kernels).
 
-    Box ``b`` with centre ``c_b``, yaw ``psi_b`` and half extents ``h_b``: a point ``p`` in the
-    box frame is ``l = R_z(psi_b)^T (p - c_b)``, computed for all boxes at once as
-    ``p A - o`` with ``A = [R_z(psi_1) ... R_z(psi_B)]`` (``(3, 3B)``) and ``o_b = R_b^T c_b``
-    (one matmul); then ``e = |l| - h_b`` and ``sdf = ||max(e, 0)|| + min(max_i e_i, 0)``
-    (exact: the distance to the surface outside, minus the depth inside). Sphere ``s``:
-    ``sdf = ||p - c_s|| - r_s``. A world with no turned box skips the matmul for a plain
-    difference.
+    Box ``b`` with centre ``c_b``, yaw ``psi_b`` and half extents ``h_b``: the point in the box
+    frame is ``l = R_z(psi_b)^T (p - c_b)``, i.e. ``l_x = cos psi x + sin psi y - o_x``,
+    ``l_y = -sin psi x + cos psi y - o_y``, ``l_z = z - c_z`` with the constant
+    ``o = R_z(psi_b)^T c_b``; then ``e = |l| - h_b`` and
+    ``sdf = ||max(e, 0)|| + min(max(e_x, e_y, e_z), 0)`` (exact: the distance to the surface
+    outside, minus the depth inside). A world without a turned box uses ``l = p - c_b``.
+    Sphere ``s``: ``sdf = ||p - c_s|| - r_s``.
 
     :param obstacles: iterable of :class:`Obstacle` (e.g. ``world.forbidden()``), or an
         :class:`ObstacleWorld` (all its obstacles)
@@ -312,65 +316,110 @@ class WorldGeometry:
         obstacles = tuple(obstacles)
         self.dtype = dtype
         self.device = torch.device(device)
-        opts = {'dtype': dtype, 'device': self.device}
         boxes = [o for o in obstacles if o.kind == 'box']
         spheres = [o for o in obstacles if o.kind == 'sphere']
         #: primitive order of :meth:`distance`'s columns: boxes first, then spheres
         self.names = tuple(o.name for o in boxes) + tuple(o.name for o in spheres)
         self.n_boxes = len(boxes)
         self.n_spheres = len(spheres)
-        self._box = None
-        self._sphere = None
+        self.turned = any(o.yaw != 0.0 for o in boxes)
+        kinds = []
         if boxes:
-            centre = torch.tensor([o.position for o in boxes], **opts)           # (B, 3)
-            self.box_half = torch.tensor([o.half_extents for o in boxes], **opts)  # (B, 3)
-            yaw = torch.tensor([o.yaw for o in boxes], dtype=torch.float64)
-            self.turned = bool(torch.any(yaw != 0.0))
+            self._bc = self._column([o.position for o in boxes])        # 3 x (B, 1)
+            self._bh = self._column([o.half_extents for o in boxes])    # 3 x (B, 1)
             if self.turned:
+                yaw = torch.tensor([o.yaw for o in boxes], dtype=torch.float64)
                 c, s = torch.cos(yaw), torch.sin(yaw)
-                # Column block b of A is R_b = R_z(yaw_b): p @ R_b = (R_b^T p^T)^T.
-                rot = torch.zeros(len(boxes), 3, 3, dtype=torch.float64)
-                rot[:, 0, 0], rot[:, 0, 1] = c, -s
-                rot[:, 1, 0], rot[:, 1, 1] = s, c
-                rot[:, 2, 2] = 1.0
-                self.box_map = rot.permute(1, 0, 2).reshape(3, 3 * len(boxes)).to(**opts)
-                offset = torch.einsum('bji,bj->bi', rot, centre.to(torch.float64))
-                self.box_offset = offset.to(**opts)                              # (B, 3)
-                self._box = self._box_turned
+                cx, cy = (torch.tensor([o.position[i] for o in boxes], dtype=torch.float64)
+                          for i in (0, 1))
+                self._cos, self._sin = self._column([c.tolist(), s.tolist()], by_axis=True)
+                self._off = self._column([(c * cx + s * cy).tolist(),
+                                          (-s * cx + c * cy).tolist()], by_axis=True)
+                kinds.append((self._box_turned, len(boxes) == 1))
             else:
-                self.box_centre = centre
-                self._box = self._box_aligned
+                kinds.append((self._box_aligned, len(boxes) == 1))
         if spheres:
-            self.sphere_centre = torch.tensor([o.position for o in spheres], **opts)  # (Sp, 3)
-            self.sphere_radius = torch.tensor([o.radius for o in spheres], **opts)    # (Sp,)
-            self._sphere = self._sphere_sdf
-        self._kinds = [f for f in (self._box, self._sphere) if f is not None]
+            self._sc = self._column([o.position for o in spheres])      # 3 x (Sp, 1)
+            self._sr = torch.tensor([o.radius for o in spheres], dtype=dtype,
+                                    device=self.device)[:, None]         # (Sp, 1)
+            kinds.append((self._sphere_sdf, len(spheres) == 1))
+        self._kinds = kinds
+
+    def _column(self, values, by_axis=False):
+        """Constants as ``(P, 1)`` columns, one per coordinate.
+
+        :param values: ``P`` rows of coordinates, or (``by_axis``) one row per coordinate
+        """
+        t = torch.tensor(values, dtype=self.dtype, device=self.device)
+        t = t if by_axis else t.T
+        return [t[i][:, None].contiguous() for i in range(t.shape[0])]
 
     def __len__(self):
         """Number of primitives ``P``."""
         return self.n_boxes + self.n_spheres
 
-    # Per-kind kernels: (M, 3) points -> (M, B) or (M, Sp) signed distances.
-
-    def _box_aligned(self, p):
-        e = (p[:, None, :] - self.box_centre).abs() - self.box_half
-        return self._box_sdf(e)
-
-    def _box_turned(self, p):
-        local = (p @ self.box_map).view(p.shape[0], self.n_boxes, 3) - self.box_offset
-        return self._box_sdf(local.abs() - self.box_half)
+    # Per-kind kernels: coordinates of shape (*L) -> (P_kind, *L) signed distances. The
+    # constants are (P_kind, 1); ``_lead`` adds the singleton axes the broadcast needs.
 
     @staticmethod
-    def _box_sdf(e):
-        """``e = |l| - h``, ``(M, B, 3)`` -> ``(M, B)``."""
-        out = e.clamp(min=0.0)
-        return (out * out).sum(-1).sqrt() + e.amax(-1).clamp(max=0.0)
+    def _lead(c, ndim):
+        return c.view(c.shape[0], *([1] * ndim))
 
-    def _sphere_sdf(self, p):
-        d = p[:, None, :] - self.sphere_centre
-        return (d * d).sum(-1).sqrt() - self.sphere_radius
+    def _box_aligned(self, x, y, z):
+        n = x.dim()
+        cx, cy, cz = (self._lead(c, n) for c in self._bc)
+        hx, hy, hz = (self._lead(h, n) for h in self._bh)
+        return self._box_sdf((x - cx).abs_().sub_(hx), (y - cy).abs_().sub_(hy),
+                             (z - cz).abs_().sub_(hz))
+
+    def _box_turned(self, x, y, z):
+        n = x.dim()
+        c, s = self._lead(self._cos, n), self._lead(self._sin, n)
+        ox, oy = self._lead(self._off[0], n), self._lead(self._off[1], n)
+        cz = self._lead(self._bc[2], n)
+        hx, hy, hz = (self._lead(h, n) for h in self._bh)
+        lx = (c * x).addcmul_(s, y).sub_(ox)
+        ly = (c * y).addcmul_(s, x, value=-1.0).sub_(oy)
+        return self._box_sdf(lx.abs_().sub_(hx), ly.abs_().sub_(hy), (z - cz).abs_().sub_(hz))
+
+    @staticmethod
+    def _box_sdf(ex, ey, ez):
+        """``e = |l| - h`` per axis, each ``(B, *L)`` (overwritten) -> ``(B, *L)``.
+
+        In place where it can: on a CPU every fresh tensor of this size costs page faults,
+        measured here as much as the arithmetic.
+        """
+        inside = torch.maximum(ex, ey)
+        torch.maximum(inside, ez, out=inside).clamp_(max=0.0)
+        ex.clamp_(min=0.0)
+        ey.clamp_(min=0.0)
+        ez.clamp_(min=0.0)
+        return ex.mul_(ex).addcmul_(ey, ey).addcmul_(ez, ez).sqrt_().add_(inside)
+
+    def _sphere_sdf(self, x, y, z):
+        n = x.dim()
+        cx, cy, cz = (self._lead(c, n) for c in self._sc)
+        dx, dy, dz = x - cx, y - cy, z - cz
+        return dx.mul_(dx).addcmul_(dy, dy).addcmul_(dz, dz).sqrt_().sub_(self._lead(self._sr, n))
 
     # Public batched queries.
+
+    def nearest_xyz(self, x, y, z):
+        """Signed distance to the nearest primitive, coordinates given separately (hot path).
+
+        :param x: world x of the points, any shape ``(*L)`` (e.g. ``(S, K*H)``), m
+        :param y: same shape, m
+        :param z: same shape, m
+        :returns: ``(*L)``; ``+inf`` in a world without primitives
+        """
+        out = None
+        for kind, single in self._kinds:      # at most two: boxes, spheres
+            d = kind(x, y, z)
+            d = d[0] if single else d.amin(0)
+            out = d if out is None else torch.minimum(out, d, out=out)
+        if out is None:
+            return torch.full_like(x, math.inf)
+        return out
 
     def distance(self, points):
         """Signed distance of every point to every primitive (negative inside).
@@ -380,8 +429,8 @@ class WorldGeometry:
         """
         if not self._kinds:
             return points.new_zeros(points.shape[0], 0)
-        parts = [f(points) for f in self._kinds]
-        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+        x, y, z = points[:, 0], points[:, 1], points[:, 2]
+        return torch.cat([kind(x, y, z) for kind, _ in self._kinds], dim=0).T
 
     def nearest(self, points):
         """Signed distance of every point to the nearest primitive.
@@ -389,13 +438,7 @@ class WorldGeometry:
         :param points: ``(M, 3)`` world positions, m
         :returns: ``(M,)``; ``+inf`` in a world without primitives
         """
-        out = None
-        for f in self._kinds:
-            d = f(points).amin(-1)
-            out = d if out is None else torch.minimum(out, d)
-        if out is None:
-            return points.new_full((points.shape[0],), math.inf)
-        return out
+        return self.nearest_xyz(points[:, 0], points[:, 1], points[:, 2])
 
     def sphere_clearances(self, centers, radii):
         """Clearance of every robot sphere: nearest surface distance minus its radius.
@@ -404,8 +447,7 @@ class WorldGeometry:
         :param radii: ``(S,)`` radii, m
         :returns: ``(..., S)``, negative when a sphere penetrates a primitive
         """
-        lead = centers.shape[:-1]
-        return self.nearest(centers.reshape(-1, 3)).view(lead) - radii
+        return self.nearest_xyz(centers[..., 0], centers[..., 1], centers[..., 2]) - radii
 
     def clearance(self, centers, radii):
         """Smallest clearance over the robot's spheres and the world's primitives.
