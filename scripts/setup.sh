@@ -27,6 +27,13 @@ if [ ! -f "$_hmppi_stamp" ] || [ "$(cat "$_hmppi_stamp")" != "$_hmppi_hash" ]; t
   fi
   echo "$_hmppi_hash" > "$_hmppi_stamp"
 fi
+# Debian's chromium renders hmppi view's page in the browser tests; installed once, as root.
+if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 \
+    && [ "$(id -u)" = 0 ]; then
+  echo "[setup] installing chromium (browser test of hmppi view)"
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+    >/dev/null 2>&1 || echo "[setup] chromium not installed: the browser test will skip" >&2
+fi
 export AMENT_PREFIX_PATH="$_hmppi_venv"
 export PATH="$_hmppi_venv/bin:$PATH"
 export VIRTUAL_ENV="$_hmppi_venv"

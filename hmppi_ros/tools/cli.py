@@ -492,9 +492,21 @@ def cmd_faults(argv):
     return faults.main(argv) or 0
 
 
+def cmd_view(argv):
+    """Delegate to hmppi_ros.tools.view.main(argv)."""
+    from . import view
+    return view.main(argv) or 0
+
+
+def cmd_record(argv):
+    """Delegate to hmppi_ros.tools.record.main(argv)."""
+    from . import record
+    return record.main(argv) or 0
+
+
 # Subcommands that parse their own arguments (everything after the name is handed over).
 DELEGATED = {'bench': cmd_bench, 'experiment': cmd_experiment, 'soak': cmd_soak,
-             'faults': cmd_faults}
+             'faults': cmd_faults, 'view': cmd_view, 'record': cmd_record}
 
 
 # --------------------------------------------------------------------------------------------
@@ -563,6 +575,12 @@ def build_parser():
     d.add_argument('--exclude', type=int, action='append', default=[])
     d.set_defaults(func=cmd_domain)
 
+    sub.add_parser('view', add_help=False,
+                   help='live 3-D view in the browser: [--view-port N] [--replay FILE.mcap] '
+                        '(hmppi view --help)')
+    sub.add_parser('record', add_help=False,
+                   help='record topics to MCAP: --out FILE.mcap [--topics T ...] '
+                        '[--duration S] (hmppi record --help)')
     sub.add_parser('bench', add_help=False, help='benchmarks (hmppi bench --help)')
     sub.add_parser('experiment', add_help=False,
                    help='experiments: NAME [--config FILE] [--goals FILE] [--out DIR] [--ros]')

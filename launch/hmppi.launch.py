@@ -1,0 +1,60 @@
+"""Launch the hmppi_ros stack with ``ros2 launch hmppi_ros hmppi.launch.py`` (full ROS installs).
+
+PyPI has no ``launch`` (DESIGN §6): without a full ROS install use ``scripts/run.sh``, which
+starts the same three executables. Arguments:
+
+- ``robot``: ``fixed`` (default), ``mobile``, ``iiwa`` or any robot with a ``config/ROBOT.yaml``
+  (``fixed`` and ``mobile`` read ``config/fixed_base.yaml`` / ``config/mobile_base.yaml``);
+- ``params``: a params file instead of the robot's;
+- ``view``: ``true`` also starts ``hmppi view`` (the browser view, ``view_port``, 8080).
+
+RViz: add RobotModel (Description Topic ``/robot_description``), Path
+(``/hmppi_planner/optimal_trajectory``), MarkerArray (``/hmppi_planner/rollouts``,
+``/hmppi_sim/pushes``) and Wrench (``/ft_sensor``); Fixed Frame ``world``.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+EXECUTABLES = ('hmppi_sim', 'hmppi_planner', 'hmppi_controller')
+CONFIGS = {'fixed': 'fixed_base.yaml', 'mobile': 'mobile_base.yaml'}
+
+
+def params_file(context):
+    """Return the params file for the ``robot`` / ``params`` arguments."""
+    given = LaunchConfiguration('params').perform(context)
+    if given:
+        return given
+    robot = LaunchConfiguration('robot').perform(context)
+    share = get_package_share_directory('hmppi_ros')
+    return os.path.join(share, 'config', CONFIGS.get(robot, f'{robot}.yaml'))
+
+
+def nodes(context):
+    """One Node per executable, all with the same params file."""
+    params = params_file(context)
+    return [Node(package='hmppi_ros', executable=exe, name=exe, output='screen',
+                 parameters=[params]) for exe in EXECUTABLES]
+
+
+def generate_launch_description():
+    """Declare the arguments, the three nodes and the optional browser view."""
+    return LaunchDescription([
+        DeclareLaunchArgument('robot', default_value='fixed',
+                              description='fixed, mobile, iiwa or a config/ROBOT.yaml name'),
+        DeclareLaunchArgument('params', default_value='',
+                              description='params file (default: the robot\'s)'),
+        DeclareLaunchArgument('view', default_value='false',
+                              description='also start hmppi view (browser 3-D view)'),
+        DeclareLaunchArgument('view_port', default_value='8080',
+                              description='port of hmppi view'),
+        OpaqueFunction(function=nodes),
+        ExecuteProcess(cmd=['hmppi', 'view', '--view-port', LaunchConfiguration('view_port')],
+                       output='screen', condition=IfCondition(LaunchConfiguration('view'))),
+    ])
