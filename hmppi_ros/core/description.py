@@ -8,8 +8,10 @@ a robot means adding its description (and its URDF) and a node config, not editi
 A description may ``inherit`` another one (``mobile`` is ``fixed`` plus a base): the child's
 keys replace the parent's, key by key at the top level.
 
-URDF references are ``pybullet_data:REL`` (a file shipped in the ``pybullet_data`` wheel) or
-``package:REL`` (relative to this package's share or source tree); nothing names a machine path.
+URDF references are ``pybullet_data:REL`` (a file shipped in the ``pybullet_data`` wheel),
+``package:REL`` (relative to this package's share or source tree) or a plain relative path
+(relative to the description file that names it, for robots kept outside the package); nothing
+shipped names a machine path.
 """
 
 from dataclasses import dataclass, field
@@ -150,7 +152,9 @@ def robot_names():
 
 
 def resolve_urdf(ref):
-    """Turn a ``pybullet_data:REL`` or ``package:REL`` reference into a path.
+    """Turn a ``pybullet_data:REL``, ``package:REL`` or ``file:ABS`` reference into a path.
+
+    ``file:`` references are made by the loader from paths relative to a description file.
 
     :param ref: the reference string
     :raises ConfigError: an unknown scheme or a missing file
@@ -161,8 +165,11 @@ def resolve_urdf(ref):
         path = Path(pybullet_data.getDataPath()) / rel
     elif scheme == 'package':
         path = config_dir().parent / rel
+    elif scheme == 'file':
+        path = Path(rel)
     else:
-        raise ConfigError(f'URDF reference {ref!r} must start with pybullet_data: or package:')
+        raise ConfigError(f'URDF reference {ref!r} must start with pybullet_data: or package:, '
+                          'or be a path relative to its description file')
     if not path.is_file():
         raise ConfigError(f'URDF {ref!r} not found at {path}')
     return path
@@ -182,6 +189,11 @@ def _read(name_or_path, seen=()):
     data = yaml.safe_load(path.read_text()) or {}
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: a robot description is a mapping')
+    for holder in (data, data.get('base')):
+        ref = holder.get('urdf') if isinstance(holder, dict) else None
+        if isinstance(ref, str) and ref.partition(':')[0] not in ('pybullet_data', 'package',
+                                                                   'file'):
+            holder['urdf'] = f'file:{(path.parent / ref).resolve()}'  # relative to this file
     parent = data.pop('inherit', None)
     if parent is not None:
         base, _ = _read(parent, seen + (str(path),))

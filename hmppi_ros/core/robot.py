@@ -331,7 +331,7 @@ class ArmKinematics:
         s = torch.sin(base[:, 2])
         x = c * local[:, 0] - s * local[:, 1] + base[:, 0]
         y = s * local[:, 0] + c * local[:, 1] + base[:, 1]
-        return torch.stack([x, y, local[:, 2]], dim=-1)
+        return torch.stack([x, y, local[:, 2]], dim=-1).transpose(0, 1)
 
     def forward_reference(self, q):
         """The same FK through pytorch-kinematics (slow; for tests and the benchmark peer).

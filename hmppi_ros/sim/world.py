@@ -116,8 +116,9 @@ class World:
             for j in self._steer:
                 pb.changeDynamics(self.body, j, localInertiaDiagonal=STEER_INERTIA,
                                   physicsClientId=cid)
-            info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)
-            self._base_inertial = (np.asarray(info[3]), info[4])
+        # PyBullet reports the base link by its inertial frame; keep the offset to convert.
+        info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)
+        self._base_inertial = (np.asarray(info[3]), info[4])
         self._put_initial_state()
         self.wrenches = WrenchSchedule(self.dt, self.link_names)
         self._dynamics = None
@@ -429,13 +430,12 @@ class World:
         return RobotState(q=q, qd=qd, base=base, base_vel=base_vel, time=self.time)
 
     def base_pose(self):
-        """The ``base_link`` frame in the world (mobile only).
+        """The URDF frame of the root link in the world (the base's ``link`` when mobile, else
+        the arm's ``base_link``, at the origin).
 
         :returns: ``(pos (3,), quat_xyzw (4,))``
         """
         com, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
-        if not self.mobile:
-            return np.asarray(com), np.asarray(orn)
         ipos, iorn = self._base_inertial
         # PyBullet tracks the centre-of-mass frame: link = com * inverse(inertial offset).
         inv_pos, inv_orn = pb.invertTransform(ipos.tolist(), iorn)
