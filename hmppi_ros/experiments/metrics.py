@@ -125,7 +125,7 @@ def path_length(positions):
 def torque_rms(tau):
     """Root mean square of the applied torques over time and joints, N*m.
 
-    :param tau: ``(N, 7)`` torques
+    :param tau: ``(N, n)`` torques
     """
     tau = np.asarray(tau, dtype=float)
     return float(np.sqrt(np.mean(tau * tau))) if tau.size else 0.0
@@ -135,7 +135,7 @@ def torque_integral(t, tau):
     """Integral of the summed squared torques over time, N^2*m^2*s (an effort measure).
 
     :param t: ``(N,)`` sample times, s
-    :param tau: ``(N, 7)`` torques
+    :param tau: ``(N, n)`` torques
     """
     t = np.asarray(t, dtype=float)
     tau = np.asarray(tau, dtype=float)
