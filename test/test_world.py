@@ -1,0 +1,190 @@
+"""World files (core/world.py): parsing and errors, exact signed distances, sphere clearance.
+
+Expected distances are worked out by hand from the geometry (box faces, edges, corners,
+sphere surfaces), never with the module's own formulas.
+"""
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from hmppi_ros.core.world import (empty_world, load_world, parse_world, resolve_world,
+                                  world_from_yaml, WorldFileError, WorldGeometry, worlds_dir)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# A yawed box: centre (0.5, 0.2, 0.3), full size 0.4 x 0.2 x 0.6, turned 30 degrees, so its
+# local x axis is u = (cos 30, sin 30, 0) and its local y axis v = (-sin 30, cos 30, 0).
+YAW = math.pi / 6
+U = (math.cos(YAW), math.sin(YAW), 0.0)
+V = (-math.sin(YAW), math.cos(YAW), 0.0)
+CENTRE = (0.5, 0.2, 0.3)
+SCENE = {'obstacles': [
+    {'name': 'crate', 'type': 'box', 'position': list(CENTRE), 'size': [0.4, 0.2, 0.6],
+     'yaw': YAW},
+    {'name': 'ball', 'type': 'sphere', 'position': [0.0, 0.0, 1.0], 'radius': 0.1},
+    {'name': 'table', 'type': 'box', 'position': [2.0, 0.0, 0.1], 'size': [1.0, 1.0, 0.2],
+     'contact': 'allowed'},
+]}
+
+
+def local(a, b, c):
+    """World point at box-frame coordinates (a, b, c) of the crate."""
+    return [CENTRE[i] + a * U[i] + b * V[i] + (c if i == 2 else 0.0) for i in range(3)]
+
+
+def crate_distance(points):
+    geo = WorldGeometry(parse_world(SCENE).obstacles[:1], torch.float64)
+    return geo.distance(torch.tensor(points, dtype=torch.float64))[:, 0].tolist()
+
+
+def test_yawed_box_inside_face_edge_corner():
+    points = [
+        local(0.0, 0.0, 0.0),       # centre: 0.1 to the nearest (y) faces
+        local(0.0, 0.0, 0.25),      # inside, 0.05 below the top face
+        local(0.25, 0.0, 0.0),      # 0.05 outside the +x face
+        local(0.0, 0.1, 0.0),       # on the +y face
+        local(-0.2, 0.05, -0.1),    # on the -x face
+        local(0.23, 0.14, 0.0),     # beside the vertical +x+y edge: 0.03, 0.04 -> 0.05
+        local(0.23, 0.14, 0.35),    # beyond the top corner: 0.03, 0.04, 0.05 -> 0.05 sqrt 2
+        local(-0.2, -0.1, -0.3),    # exactly on a corner
+    ]
+    expected = [-0.1, -0.05, 0.05, 0.0, 0.0, 0.05, 0.05 * math.sqrt(2.0), 0.0]
+    assert crate_distance(points) == pytest.approx(expected, abs=1e-12)
+
+
+def test_turned_box_matches_the_axis_aligned_kernel():
+    # yaw 2 pi: the same box through the rotating kernel and (yaw 0) the aligned one
+    box = {'name': 'b', 'type': 'box', 'position': [0.1, -0.2, 0.3], 'size': [0.3, 0.5, 0.2]}
+    g = torch.Generator().manual_seed(0)
+    pts = torch.rand(500, 3, generator=g, dtype=torch.float64) - 0.5
+    aligned = WorldGeometry(parse_world({'obstacles': [box]}).obstacles, torch.float64)
+    turned = WorldGeometry(parse_world({'obstacles': [dict(box, yaw=2 * math.pi)]}).obstacles,
+                           torch.float64)
+    assert not aligned.turned and turned.turned
+    assert torch.allclose(aligned.nearest(pts), turned.nearest(pts), atol=1e-12)
+
+
+def test_sphere_distances_and_column_order():
+    geo = WorldGeometry(parse_world(SCENE), torch.float64)
+    assert geo.names == ('crate', 'table', 'ball')          # boxes first, then spheres
+    pts = torch.tensor([[0.0, 0.3, 1.0], [0.0, 0.0, 1.0], [0.06, 0.08, 1.0]],
+                       dtype=torch.float64)
+    assert geo.distance(pts)[:, 2].tolist() == pytest.approx([0.2, -0.1, 0.0], abs=1e-12)
+    # the table top is at z = 0.2: a point 0.3 above its centre is 0.1 away
+    assert float(geo.distance(torch.tensor([[2.0, 0.0, 0.4]], dtype=torch.float64))[0, 1]) \
+        == pytest.approx(0.2)
+
+
+def test_nearest_and_sphere_clearance_shapes():
+    geo = WorldGeometry(parse_world(SCENE), torch.float64)
+    # K = 2, H = 3, S = 2 robot spheres of radii 0.05 and 0.1; centres 0.3 above the table
+    # centre (table 0.1 + 0.0 ...) and at the ball's centre
+    c = torch.zeros(2, 3, 2, 3, dtype=torch.float64)
+    c[..., 0, :] = torch.tensor([2.0, 0.0, 0.5], dtype=torch.float64)     # 0.3 above table
+    c[..., 1, :] = torch.tensor([0.0, 0.0, 1.35], dtype=torch.float64)    # 0.25 above ball
+    radii = torch.tensor([0.05, 0.1], dtype=torch.float64)
+    per_sphere = geo.sphere_clearances(c, radii)
+    assert per_sphere.shape == (2, 3, 2)
+    assert per_sphere[0, 0].tolist() == pytest.approx([0.25, 0.15])
+    clear = geo.clearance(c, radii)
+    assert clear.shape == (2, 3)
+    assert torch.allclose(clear, torch.full((2, 3), 0.15, dtype=torch.float64))
+
+
+def test_forbidden_excludes_allowed_contact():
+    world = parse_world(SCENE)
+    assert [o.name for o in world.forbidden()] == ['crate', 'ball']
+    geo = WorldGeometry(world.forbidden(), torch.float64)
+    # on the table top: 0 to the table, but the table is not in the forbidden geometry
+    d = geo.nearest(torch.tensor([[2.0, 0.0, 0.2]], dtype=torch.float64))
+    assert float(d) > 1.0
+
+
+def test_empty_world_has_infinite_clearance():
+    geo = WorldGeometry(empty_world().obstacles)
+    assert len(geo) == 0
+    assert geo.distance(torch.zeros(4, 3)).shape == (4, 0)
+    assert torch.isinf(geo.clearance(torch.zeros(2, 3, 5, 3), torch.ones(5))).all()
+    assert parse_world({'obstacles': []}).obstacles == ()
+    assert parse_world({'obstacles': None}).obstacles == ()
+
+
+def test_round_trip_through_yaml():
+    world = parse_world(SCENE, 'scene')
+    again = world_from_yaml(world.to_yaml(), 'again')
+    assert again.obstacles == world.obstacles
+    assert again.obstacles[2].contact_allowed and not again.obstacles[0].contact_allowed
+
+
+def test_default_names_and_fields():
+    w = parse_world({'obstacles': [{'type': 'sphere', 'position': [0, 0, 1], 'radius': 0.2}]})
+    o = w.obstacles[0]
+    assert (o.name, o.kind, o.radius, o.yaw, o.contact_allowed) == \
+        ('sphere0', 'sphere', 0.2, 0.0, False)
+
+
+@pytest.mark.parametrize('data, message', [
+    ([1, 2], 'expected a mapping with an "obstacles" list'),
+    ({'obstacle': []}, 'unknown key(s) obstacle'),
+    ({'description': 'x'}, 'missing "obstacles"'),
+    ({'obstacles': {'a': 1}}, '"obstacles" must be a list'),
+    ({'obstacles': ['box']}, 'obstacles[0]: expected a mapping'),
+    ({'obstacles': [{'type': 'cylinder', 'position': [0, 0, 0]}]},
+     'obstacles[0].type: expected one of box, sphere'),
+    ({'obstacles': [{'name': 'w', 'type': 'box', 'position': [0, 0, 0]}]},
+     'obstacles[0] (w): missing "size"'),
+    ({'obstacles': [{'name': 'w', 'type': 'box', 'position': [0, 0], 'size': [1, 1, 1]}]},
+     'obstacles[0] (w).position: expected a list of 3 numbers'),
+    ({'obstacles': [{'name': 'w', 'type': 'box', 'position': [0, 0, 0], 'size': [1, 0, 1]}]},
+     'obstacles[0] (w).size: must be > 0'),
+    ({'obstacles': [{'name': 'w', 'type': 'box', 'position': [0, 0, 'a'], 'size': [1, 1, 1]}]},
+     'obstacles[0] (w).position: expected finite numbers'),
+    ({'obstacles': [{'name': 'w', 'type': 'box', 'position': [0, 0, 0], 'size': [1, 1, 1],
+                     'yaw': float('nan')}]}, 'obstacles[0] (w).yaw: expected finite numbers'),
+    ({'obstacles': [{'name': 'w', 'type': 'box', 'position': [0, 0, 0], 'size': [1, 1, 1],
+                     'radius': 1.0}]}, 'unknown key(s) radius for a box'),
+    ({'obstacles': [{'name': 'b', 'type': 'sphere', 'position': [0, 0, 0], 'radius': 0.1,
+                     'yaw': 1.0}]}, 'unknown key(s) yaw for a sphere'),
+    ({'obstacles': [{'name': 'b', 'type': 'sphere', 'position': [0, 0, 0], 'radius': -0.1}]},
+     'obstacles[0] (b).radius: must be > 0'),
+    ({'obstacles': [{'name': 'b', 'type': 'sphere', 'position': [0, 0, 0], 'radius': 150}]},
+     'obstacles[0] (b).radius: 150 m is beyond'),
+    ({'obstacles': [{'name': 'b', 'type': 'sphere', 'position': [0, 0, 0], 'radius': 0.1,
+                     'contact': 'yes'}]}, 'obstacles[0] (b).contact: expected "allowed"'),
+    ({'obstacles': [{'name': 'b', 'type': 'sphere', 'position': [0, 0, 0], 'radius': 0.1},
+                    {'name': 'b', 'type': 'sphere', 'position': [1, 0, 0], 'radius': 0.1}]},
+     'obstacles[1]: name "b" is already used by obstacles[0]'),
+    ({'obstacles': [], 'goals': {'position': [0, 0, 0]}}, '"goals" must be a list'),
+    ({'obstacles': [], 'robot': 3}, '"robot" must be a robot name'),
+])
+def test_errors_name_the_file_entry_and_key(data, message):
+    with pytest.raises(WorldFileError) as err:
+        parse_world(data, 'worlds/bad.yaml')
+    text = str(err.value)
+    assert text.startswith('worlds/bad.yaml: ')
+    assert message in text
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(WorldFileError, match='cannot read world file'):
+        load_world(tmp_path / 'missing.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('obstacles: [ {name: a\n')
+    with pytest.raises(WorldFileError, match=f'{bad}: invalid YAML'):
+        load_world(bad)
+    bad.write_text('obstacles:\n  - {name: a, type: box, position: [0, 0, 0]}\n')
+    with pytest.raises(WorldFileError, match=r'bad.yaml: obstacles\[0\] \(a\): missing "size"'):
+        load_world(bad)
+    # a world-file error is a config error, which the nodes already report and reject
+    from hmppi_ros.core.description import ConfigError
+    assert issubclass(WorldFileError, ConfigError)
+
+
+def test_resolve_world_by_name_or_path(tmp_path):
+    assert resolve_world('wall') == worlds_dir() / 'wall.yaml'
+    assert resolve_world(str(tmp_path / 'x.yaml')) == tmp_path / 'x.yaml'
+    with pytest.raises(WorldFileError, match="unknown world 'nowhere'; shipped worlds: \\["):
+        resolve_world('nowhere')
