@@ -82,7 +82,7 @@ def rpy_quat(rpy):
 
     :param rpy: three angles
     """
-    from ..ros.msgs import rpy_to_quat
+    from ..core.rotations import rpy_to_quat
     return rpy_to_quat(*rpy)
 
 
