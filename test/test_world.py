@@ -188,3 +188,17 @@ def test_resolve_world_by_name_or_path(tmp_path):
     assert resolve_world(str(tmp_path / 'x.yaml')) == tmp_path / 'x.yaml'
     with pytest.raises(WorldFileError, match="unknown world 'nowhere'; shipped worlds: \\["):
         resolve_world('nowhere')
+
+
+def test_differentiable_kernels_agree_and_give_the_surface_normal():
+    world = parse_world(SCENE)
+    fast = WorldGeometry(world.obstacles, torch.float64)
+    smooth = WorldGeometry(world.obstacles, torch.float64, differentiable=True)
+    g = torch.Generator().manual_seed(3)
+    pts = torch.rand(400, 3, generator=g, dtype=torch.float64) * 2.0 - 0.5
+    assert torch.allclose(fast.distance(pts), smooth.distance(pts), atol=1e-12)
+    # 0.05 outside the crate's +x face and 0.2 above the ball: gradients u and +z
+    p = torch.tensor([local(0.25, 0.0, 0.0), [0.0, 0.0, 1.3]], dtype=torch.float64,
+                     requires_grad=True)
+    smooth.nearest(p).sum().backward()
+    assert p.grad.tolist() == [pytest.approx(list(U)), pytest.approx([0.0, 0.0, 1.0])]

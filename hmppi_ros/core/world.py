@@ -308,9 +308,11 @@ class WorldGeometry:
         :class:`ObstacleWorld` (all its obstacles)
     :param dtype: torch dtype
     :param device: torch device
+    :param differentiable: use out-of-place kernels that autograd can differentiate (tools,
+        IK checks); the default in-place kernels are for sampling planners
     """
 
-    def __init__(self, obstacles, dtype=torch.float32, device='cpu'):
+    def __init__(self, obstacles, dtype=torch.float32, device='cpu', differentiable=False):
         if isinstance(obstacles, ObstacleWorld):
             obstacles = obstacles.obstacles
         obstacles = tuple(obstacles)
@@ -323,6 +325,12 @@ class WorldGeometry:
         self.n_boxes = len(boxes)
         self.n_spheres = len(spheres)
         self.turned = any(o.yaw != 0.0 for o in boxes)
+        self.differentiable = bool(differentiable)
+        if differentiable:
+            self._box_sdf = self._box_sdf_functional
+            self._sphere_sdf = self._sphere_sdf_functional
+            self._box_aligned = self._box_aligned_functional
+            self._box_turned = self._box_turned_functional
         kinds = []
         if boxes:
             self._bc = self._column([o.position for o in boxes])        # 3 x (B, 1)
@@ -402,6 +410,37 @@ class WorldGeometry:
         dx, dy, dz = x - cx, y - cy, z - cz
         return dx.mul_(dx).addcmul_(dy, dy).addcmul_(dz, dz).sqrt_().sub_(self._lead(self._sr, n))
 
+    # The same kernels without in-place operations (``differentiable=True``).
+
+    def _box_aligned_functional(self, x, y, z):
+        n = x.dim()
+        cx, cy, cz = (self._lead(c, n) for c in self._bc)
+        hx, hy, hz = (self._lead(h, n) for h in self._bh)
+        return self._box_sdf((x - cx).abs() - hx, (y - cy).abs() - hy, (z - cz).abs() - hz)
+
+    def _box_turned_functional(self, x, y, z):
+        n = x.dim()
+        c, s = self._lead(self._cos, n), self._lead(self._sin, n)
+        ox, oy = self._lead(self._off[0], n), self._lead(self._off[1], n)
+        cz = self._lead(self._bc[2], n)
+        hx, hy, hz = (self._lead(h, n) for h in self._bh)
+        lx = c * x + s * y - ox
+        ly = c * y - s * x - oy
+        return self._box_sdf(lx.abs() - hx, ly.abs() - hy, (z - cz).abs() - hz)
+
+    @staticmethod
+    def _box_sdf_functional(ex, ey, ez):
+        inside = torch.maximum(torch.maximum(ex, ey), ez).clamp(max=0.0)
+        ox, oy, oz = ex.clamp(min=0.0), ey.clamp(min=0.0), ez.clamp(min=0.0)
+        # + tiny inside the root keeps its gradient finite on the surface
+        return (ox * ox + oy * oy + oz * oz + 1e-18).sqrt() + inside
+
+    def _sphere_sdf_functional(self, x, y, z):
+        n = x.dim()
+        cx, cy, cz = (self._lead(c, n) for c in self._sc)
+        dx, dy, dz = x - cx, y - cy, z - cz
+        return (dx * dx + dy * dy + dz * dz).sqrt() - self._lead(self._sr, n)
+
     # Public batched queries.
 
     def nearest_xyz(self, x, y, z):
@@ -416,7 +455,7 @@ class WorldGeometry:
         for kind, single in self._kinds:      # at most two: boxes, spheres
             d = kind(x, y, z)
             d = d[0] if single else d.amin(0)
-            out = d if out is None else torch.minimum(out, d, out=out)
+            out = d if out is None else torch.minimum(out, d)
         if out is None:
             return torch.full_like(x, math.inf)
         return out
