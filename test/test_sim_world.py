@@ -5,10 +5,15 @@ import pybullet as pb
 import pytest
 import torch
 
-from hmppi_ros.core.config import READY_Q, SimConfig, TAU_MAX
-from hmppi_ros.core.robot import PandaKinematics, quat_to_matrix
+from hmppi_ros.core.config import SimConfig
+from hmppi_ros.core.description import load_robot
+from hmppi_ros.core.robot import ArmKinematics, quat_to_matrix
 from hmppi_ros.sim.dynamics import PyBulletDynamics
 from hmppi_ros.sim.world import World
+
+ROBOT = load_robot('fixed')
+READY_Q = list(ROBOT.ready_q)
+TAU_MAX = list(ROBOT.tau_max)
 
 
 @pytest.fixture(scope='module')
@@ -20,7 +25,7 @@ def world():
 
 @pytest.fixture(scope='module')
 def kin():
-    return PandaKinematics(dtype=torch.float64)
+    return ArmKinematics(ROBOT, dtype=torch.float64)
 
 
 def gravity_comp(w):

@@ -16,8 +16,8 @@ tau_max: [176.0, 176.0, 110.0, 110.0, 110.0, 40.0, 40.0]                 # N*m
 ready_q: [0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0]                            # rad
 kp: [100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0]                       # N*m/rad
 kd: [20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0]                              # N*m*s/rad
-shoulder_height: 0.34             # m, joint 2 above lbr_iiwa_link_0
-reach: 0.80                       # m
+shoulder_height: 0.36             # m, joint 2 above lbr_iiwa_link_0 (0.1575 + 0.2025)
+reach: 0.90                       # m, joint 2 to the flange stretched (0.42 + 0.40 + 0.081)
 collision_spheres:
   - {link: lbr_iiwa_link_1, center: [0.0, 0.0, 0.10], radius: 0.08}
   - {link: lbr_iiwa_link_2, center: [0.0, 0.05, 0.10], radius: 0.08}
