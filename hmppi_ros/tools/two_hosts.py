@@ -374,10 +374,10 @@ class Hosts:
         :returns: the ``Popen``
         """
         log = open(self.log_dir / f'{name}.log', 'ab')
+        # The probes report on stdout (read by the supervisor); everything else goes to logs.
+        out = subprocess.PIPE if name.startswith('probe') else log
         p = subprocess.Popen(['ip', 'netns', 'exec', self.ns[h], *cmd], env=self.env[h],
-                             stdout=log if not name.startswith('probe') else subprocess.PIPE,
-                             stderr=log if not name.startswith('probe') else log,
-                             start_new_session=True)
+                             stdout=out, stderr=log, start_new_session=True)
         log.close()
         self.procs[name] = p
         return p
