@@ -104,3 +104,57 @@ def test_descriptions_ship_no_machine_paths():
     for path in robots_dir().glob('*.yaml'):
         text = path.read_text()
         assert '/home/' not in text and '/work/' not in text and '/tmp/' not in text
+
+
+def mesh_vertices(path):
+    """Vertices of an OBJ or binary STL collision mesh, ``(V, 3)``."""
+    data = path.read_bytes()
+    if path.suffix == '.obj':
+        return np.array([[float(x) for x in line.split()[1:4]]
+                         for line in data.decode().splitlines() if line.startswith('v ')])
+    n = int.from_bytes(data[80:84], 'little')
+    tri = np.frombuffer(data[84:84 + 50 * n], dtype=np.dtype([('n', '<3f4'), ('v', '<9f4'),
+                                                               ('a', '<u2')]))
+    return tri['v'].reshape(-1, 3).astype(float)
+
+
+@pytest.mark.parametrize('name', ['fixed', 'iiwa'])
+def test_collision_spheres_cover_every_collision_mesh(name):
+    """Every collision-mesh vertex of every link (held fingers too) lies in a sphere of its link
+    (fingers: of the end-effector link), at the ready pose and two random ones."""
+    import xml.etree.ElementTree as ET
+    import torch
+    from hmppi_ros.core.config import SimConfig
+    from hmppi_ros.core.robot import ArmKinematics
+    from hmppi_ros.core.rotations import quat_to_matrix
+    from hmppi_ros.sim.assets import _floats, _rpy_matrix
+    from hmppi_ros.sim.world import World
+    pb = pytest.importorskip('pybullet')
+    robot = load_robot(name)
+    kin = ArmKinematics(robot, dtype=torch.float64)
+    urdf = robot.urdf_path()
+    meshes = {}
+    for link in ET.parse(urdf).getroot().iter('link'):
+        for col in link.findall('collision'):
+            v = mesh_vertices(urdf.parent / col.find('geometry/mesh').get('filename').replace(
+                'package://', ''))
+            o = col.find('origin')
+            if o is not None:
+                v = v @ _rpy_matrix(*_floats(o.get('rpy'))).T + np.array(_floats(o.get('xyz')))
+            meshes[link.get('name')] = v
+    rng = np.random.default_rng(7)
+    poses = [robot.ready_q] + [rng.uniform(robot.q_min, robot.q_max) for _ in range(2)]
+    with World(SimConfig(robot=name)) as world:
+        for q in poses:
+            for j, v in zip(world._arm, q):
+                pb.resetJointState(world.body, j, float(v), physicsClientId=world.client_id)
+            centres = kin.points(torch.as_tensor(q[None]))[0].numpy()
+            radii = kin.sphere_radii.numpy()
+            for link, v in meshes.items():
+                owner = link if link in kin.sphere_links else robot.ee_link
+                mine = [k for k, s in enumerate(kin.sphere_links) if s == owner]
+                pos, quat = world.link_pose(link)
+                pts = v @ quat_to_matrix(quat).T + pos
+                gap = (np.linalg.norm(pts[:, None] - centres[None, mine], axis=-1)
+                       - radii[None, mine]).min(axis=1)
+                assert gap.max() < 2e-3, f'{name}: {link} sticks out {gap.max():.3f} m'

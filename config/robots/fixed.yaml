@@ -25,17 +25,35 @@ posture_weights: [1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.5]
 shoulder_height: 0.333            # m, joint 2 above base_link: reach centre of the arm
 reach: 0.855                      # m, largest shoulder-to-hand distance
 # Collision spheres per link, centre in the link frame (m), radius (m): the obstacle cost.
+# Fitted to the URDF's collision meshes (fingers held open on panda_hand): every mesh surface
+# point lies inside a sphere of its link (test/test_description.py checks it), at the price of
+# 2-3 cm of padding on the 11 cm thick links.
 collision_spheres:
-  - {link: panda_link0, center: [0.0, 0.0, 0.05], radius: 0.08}
-  - {link: panda_link1, center: [0.0, 0.0, -0.10], radius: 0.07}
-  - {link: panda_link2, center: [0.0, -0.08, 0.0], radius: 0.07}
-  - {link: panda_link3, center: [0.0, 0.0, -0.07], radius: 0.07}
-  - {link: panda_link4, center: [0.0, 0.0, 0.0], radius: 0.07}
-  - {link: panda_link5, center: [0.0, 0.06, -0.10], radius: 0.06}
-  - {link: panda_link5, center: [0.0, 0.0, -0.22], radius: 0.06}
-  - {link: panda_link6, center: [0.05, 0.0, 0.0], radius: 0.06}
-  - {link: panda_link7, center: [0.0, 0.0, 0.05], radius: 0.05}
-  - {link: panda_hand, center: [0.0, 0.0, 0.04], radius: 0.06}
-# Where the arm's base sits in the base frame (identity rotation); zero on a fixed base.
+  - {link: panda_link0, center: [0.002, 0.014, 0.063], radius: 0.11}
+  - {link: panda_link0, center: [-0.062, -0.012, 0.005], radius: 0.11}
+  - {link: panda_link1, center: [-0.001, -0.004, -0.168], radius: 0.07}
+  - {link: panda_link1, center: [-0.001, -0.051, -0.011], radius: 0.09}
+  - {link: panda_link1, center: [0.000, -0.019, -0.101], radius: 0.09}
+  - {link: panda_link2, center: [0.000, -0.174, 0.000], radius: 0.07}
+  - {link: panda_link2, center: [-0.001, -0.005, 0.053], radius: 0.09}
+  - {link: panda_link2, center: [0.003, -0.097, 0.020], radius: 0.09}
+  - {link: panda_link3, center: [-0.007, -0.005, -0.112], radius: 0.06}
+  - {link: panda_link3, center: [0.079, 0.041, -0.008], radius: 0.08}
+  - {link: panda_link3, center: [0.020, 0.010, -0.062], radius: 0.08}
+  - {link: panda_link4, center: [-0.081, 0.081, 0.002], radius: 0.08}
+  - {link: panda_link4, center: [-0.001, 0.002, 0.043], radius: 0.08}
+  - {link: panda_link4, center: [-0.038, 0.040, 0.020], radius: 0.08}
+  - {link: panda_link5, center: [0.000, 0.004, -0.219], radius: 0.08}
+  - {link: panda_link5, center: [-0.001, 0.064, -0.016], radius: 0.09}
+  - {link: panda_link5, center: [0.005, 0.043, -0.134], radius: 0.09}
+  - {link: panda_link5, center: [0.007, 0.001, -0.066], radius: 0.05}
+  - {link: panda_link6, center: [0.088, -0.026, 0.001], radius: 0.06}
+  - {link: panda_link6, center: [0.008, 0.005, 0.011], radius: 0.07}
+  - {link: panda_link6, center: [0.082, 0.038, 0.000], radius: 0.06}
+  - {link: panda_link7, center: [0.039, 0.040, 0.082], radius: 0.05}
+  - {link: panda_link7, center: [0.000, 0.000, 0.080], radius: 0.06}
+  - {link: panda_hand, center: [0.001, -0.050, 0.021], radius: 0.07}
+  - {link: panda_hand, center: [0.001, 0.041, 0.044], radius: 0.08}
+  - {link: panda_hand, center: [0.000, -0.050, 0.097], radius: 0.02}
 arm_mount: [0.0, 0.0, 0.0]       # m
 base: null

@@ -18,13 +18,28 @@ kp: [100.0, 100.0, 100.0, 100.0, 75.0, 40.0, 30.0]                       # N*m/r
 kd: [20.0, 20.0, 20.0, 20.0, 7.5, 5.0, 3.0]                              # N*m*s/rad
 shoulder_height: 0.36             # m, joint 2 above lbr_iiwa_link_0 (0.1575 + 0.2025)
 reach: 0.90                       # m, joint 2 to the flange stretched (0.42 + 0.40 + 0.081)
+# Collision spheres per link (link frame, m), fitted to the collision meshes: every mesh
+# surface point lies inside a sphere of its link (test/test_description.py checks it).
 collision_spheres:
-  - {link: lbr_iiwa_link_1, center: [0.0, 0.0, 0.10], radius: 0.08}
-  - {link: lbr_iiwa_link_2, center: [0.0, 0.05, 0.10], radius: 0.08}
-  - {link: lbr_iiwa_link_3, center: [0.0, 0.0, 0.10], radius: 0.07}
-  - {link: lbr_iiwa_link_4, center: [0.0, -0.04, 0.10], radius: 0.07}
-  - {link: lbr_iiwa_link_5, center: [0.0, 0.0, 0.10], radius: 0.07}
-  - {link: lbr_iiwa_link_6, center: [0.0, 0.0, 0.0], radius: 0.07}
-  - {link: lbr_iiwa_link_7, center: [0.0, 0.0, 0.03], radius: 0.05}
+  - {link: lbr_iiwa_link_0, center: [-0.117, -0.002, 0.066], radius: 0.10}
+  - {link: lbr_iiwa_link_0, center: [0.000, 0.000, 0.056], radius: 0.14}
+  - {link: lbr_iiwa_link_1, center: [-0.001, -0.002, 0.030], radius: 0.10}
+  - {link: lbr_iiwa_link_1, center: [-0.001, -0.033, 0.201], radius: 0.10}
+  - {link: lbr_iiwa_link_1, center: [0.001, -0.054, 0.107], radius: 0.08}
+  - {link: lbr_iiwa_link_2, center: [0.000, 0.178, 0.002], radius: 0.08}
+  - {link: lbr_iiwa_link_2, center: [0.001, 0.002, 0.042], radius: 0.10}
+  - {link: lbr_iiwa_link_2, center: [-0.001, 0.103, 0.052], radius: 0.08}
+  - {link: lbr_iiwa_link_3, center: [0.001, 0.002, 0.035], radius: 0.08}
+  - {link: lbr_iiwa_link_3, center: [0.000, 0.043, 0.215], radius: 0.09}
+  - {link: lbr_iiwa_link_3, center: [-0.002, 0.047, 0.120], radius: 0.08}
+  - {link: lbr_iiwa_link_4, center: [-0.001, 0.158, 0.002], radius: 0.08}
+  - {link: lbr_iiwa_link_4, center: [0.001, 0.004, 0.044], radius: 0.09}
+  - {link: lbr_iiwa_link_4, center: [0.000, 0.090, 0.051], radius: 0.07}
+  - {link: lbr_iiwa_link_5, center: [0.003, 0.072, 0.208], radius: 0.07}
+  - {link: lbr_iiwa_link_5, center: [0.001, 0.002, 0.037], radius: 0.08}
+  - {link: lbr_iiwa_link_5, center: [0.001, 0.061, 0.116], radius: 0.06}
+  - {link: lbr_iiwa_link_6, center: [-0.001, 0.026, -0.008], radius: 0.09}
+  - {link: lbr_iiwa_link_6, center: [0.000, -0.030, 0.000], radius: 0.08}
+  - {link: lbr_iiwa_link_7, center: [0.000, 0.000, 0.007], radius: 0.06}
 arm_mount: [0.0, 0.0, 0.0]
 base: null
