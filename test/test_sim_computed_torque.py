@@ -10,8 +10,11 @@ import numpy as np
 import pytest
 
 from hmppi_ros.core.computed_torque import ComputedTorque, stable_gains
-from hmppi_ros.core.config import ControllerConfig, READY_Q, SimConfig
+from hmppi_ros.core.config import ControllerConfig, SimConfig
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.sim.world import World
+
+READY_Q = load_robot('fixed').ready_q
 
 
 @pytest.fixture(scope='module')
