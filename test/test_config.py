@@ -5,10 +5,13 @@ import pytest
 from hmppi_ros.core import config as c
 
 
-@pytest.mark.parametrize('name', ['fixed', 'mobile'])
+@pytest.mark.parametrize('name', ['fixed', 'mobile', 'iiwa'])
 def test_shipped_configs_load(name):
     sim, planner, ctrl = c.load_all(c.config_path(name))
     assert sim.robot == planner.robot == ctrl.robot == name
+    robot = c.load_robot(name)
+    assert sim.initial_q == list(robot.ready_q) and sim.push.link == robot.ee_link
+    assert sim.arm_mount == planner.arm_mount == ctrl.arm_mount == list(robot.arm_mount)
     assert planner.num_samples == 1000 and planner.horizon == 20
     assert ctrl.num_samples == 500 and ctrl.horizon == 2
 
