@@ -82,7 +82,7 @@ class ForceControlConfig:
     touch_threshold: float = 3.0
     release_threshold: float = 0.5
     release_time: float = 0.05
-    setpoint_ramp: float = 0.3
+    setpoint_ramp: float = 0.05
     max_force: float = 60.0
     filter_cutoff: float = 60.0
 
@@ -317,8 +317,8 @@ class WipePathCostConfig:
     weight: float = 1.0
     position_weight: float = 100.0
     orientation_weight: float = 15.0
-    base_weight: float = 30.0
-    yaw_weight: float = 10.0
+    base_weight: float = 100.0
+    yaw_weight: float = 100.0
 
 
 @register_cost('wipe_path')
@@ -410,3 +410,48 @@ class WipePathCost(CostTerm):
             cost = cost + self.w_base * (db * db).sum(-1).sqrt()
             cost = cost + self.w_yaw * (b[..., 2] - self.base_yaw).abs()
         return cost
+
+
+# ------------------------------------------------------------------------------------------
+# Mobile base during a stroke.
+
+class BaseServo:
+    """Base twist that follows the planner's base reference: feed-forward plus a P correction.
+
+    ``v = v_ref + k R(yaw)^T (b_ref - b)`` for ``x, y`` and ``w = w_ref + k (yaw_ref - yaw)``,
+    clipped to ``max_velocity`` and rate limited by ``max_acceleration`` (base frame). Used on
+    the mobile base while wiping instead of the Energy-MPPI's sampled base twist: that twist is
+    the softmax mean of noise whose effect on a 2-step rollout cost is tiny, so on a moving
+    reference it random-walks (measured in the wipe runner: yaw drifting by 0.17 rad and the
+    base bumping into the table, force ripple of +-5 N). The base is velocity-controlled
+    anyway; the arm, whose rollouts start from the measured base, absorbs what is left.
+
+    :param gain: ``k``, 1/s
+    :param max_velocity: ``(3,)`` limits of ``vx, vy, w``
+    :param max_acceleration: ``(3,)`` rate limits, m/s^2, m/s^2, rad/s^2
+    """
+
+    def __init__(self, gain, max_velocity, max_acceleration):
+        self.gain = float(gain)
+        self.v_max = np.asarray(max_velocity, dtype=float)
+        self.a_max = np.asarray(max_acceleration, dtype=float)
+        self.twist = np.zeros(3)
+
+    def command(self, ref_pose, ref_twist, pose, dt):
+        """Return the twist to command now.
+
+        :param ref_pose: ``(3,)`` reference base pose ``x, y, yaw`` (world)
+        :param ref_twist: ``(3,)`` reference twist ``vx, vy, w`` (base frame)
+        :param pose: ``(3,)`` measured base pose
+        :param dt: time since the previous command, s
+        :returns: ``(3,)`` ``vx, vy, w``
+        """
+        yaw = float(pose[2])
+        c, s = math.cos(yaw), math.sin(yaw)
+        ex, ey = float(ref_pose[0] - pose[0]), float(ref_pose[1] - pose[1])
+        eyaw = (float(ref_pose[2] - yaw) + math.pi) % (2 * math.pi) - math.pi
+        corr = self.gain * np.array([c * ex + s * ey, -s * ex + c * ey, eyaw])
+        target = np.clip(np.asarray(ref_twist, dtype=float) + corr, -self.v_max, self.v_max)
+        step = self.a_max * float(dt)
+        self.twist = self.twist + np.clip(target - self.twist, -step, step)
+        return self.twist.copy()

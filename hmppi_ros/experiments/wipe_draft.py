@@ -39,8 +39,8 @@ import time
 
 import numpy as np
 
-from ..core.force import (APPROACH, CONTACT, ForceControlConfig, ForceRegulator, FREE,
-                          HybridForceLaw, LowPass, WipePathCostConfig)
+from ..core.force import (APPROACH, BaseServo, CONTACT, ForceControlConfig, ForceRegulator,
+                          FREE, HybridForceLaw, LowPass, WipePathCostConfig)
 from ..core.task import load_tasks, task_path
 from .lockstep import load_configs, tick_divisor
 
@@ -58,21 +58,43 @@ class WipeSettings:
     """Runner settings (not in the task file).
 
     :param hover_clearance: tool tip above the table while hovering, m
+    :param travel_speed: speed of the planner's target from the start to the hover point, m/s
     :param hover_tolerance: hand distance to the hover point that ends the hover, m
     :param hover_speed: hand speed below which the hover counts as settled, m/s
     :param hover_timeout: longest hover, s
     :param settle_time: hold at the path start after the touch, s
     :param end_hold: hold at the path end before the trial ends, s
+    :param end_tolerance: the trial ends once the tool centre is this close to the path end
+        (after ``end_hold``), m
+    :param end_timeout: or this long after the reference reached the end, s
     :param planner_costs: the planner's cost list (``wipe_path`` replaces ``pose``)
+    :param planner_base_noise: mobile: the planner's base noise std while wiping (the reaching
+        config's 0.3 m/s lets the near-greedy update random-walk the base: yaw drifted 0.24
+        rad over a 30 cm stroke)
+    :param base_mode: mobile: ``carriage`` (the base follows a schedule derived from the task,
+        the hand's offset to it kept; the planner plans the arm for that schedule) or
+        ``planner`` (the planner plans the base too, :class:`WipePathCost` pulls it along)
+    :param base_servo: mobile: drive the base with :class:`~hmppi_ros.core.force.BaseServo`
+        on the planner's base reference instead of the controller's sampled twist
+    :param base_gain: its P gain, 1/s
+    :param base_acceleration: its rate limits
     """
 
     hover_clearance: float = 0.03
+    travel_speed: float = 0.1
     hover_tolerance: float = 0.01
     hover_speed: float = 0.02
-    hover_timeout: float = 6.0
+    hover_timeout: float = 8.0
     settle_time: float = 0.5
     end_hold: float = 0.3
+    end_tolerance: float = 0.005
+    end_timeout: float = 2.0
     planner_costs: tuple = ('wipe_path', 'equilibrium', 'joint_limits', 'stop', 'velocity')
+    planner_base_noise: tuple = (0.05, 0.05, 0.02)
+    base_mode: str = 'carriage'
+    base_servo: bool = True
+    base_gain: float = 2.0
+    base_acceleration: tuple = (0.5, 0.5, 1.0)
 
 
 @dataclass
@@ -130,6 +152,16 @@ def prepare_configs(task, config=None, mode='hierarchical', overrides=None, sett
         planner_cfg.wipe_path = WipePathCostConfig()
     if hasattr(planner_cfg, 'base_park_radius'):
         planner_cfg.base_park_radius = 0.0      # the base travels with the stroke
+    from ..core.description import load_robot
+    if load_robot(sim_cfg.robot).mobile and not (
+            overrides and 'base_noise_std' in overrides.get('hmppi_planner', {})):
+        planner_cfg.base_noise_std = ([0.0, 0.0, 0.0] if settings.base_mode == 'carriage'
+                                      else list(settings.planner_base_noise))
+    if load_robot(sim_cfg.robot).mobile and settings.base_mode == 'carriage' and not (
+            overrides and 'base_noise_std' in overrides.get('hmppi_controller', {})):
+        # The base is driven by the schedule; base noise in the controller's samples would only
+        # blur the selection of the arm's samples.
+        ctrl_cfg.base_noise_std = [0.0, 0.0, 0.0]
     sim_cfg.gui = False
     return sim_cfg, planner_cfg, ctrl_cfg
 
@@ -233,10 +265,34 @@ class WipeRunner:
         term.set_rotation(rot)
         tool_axis = rot[:, 2]
         hover_z = task.table.height + tool_len + st.hover_clearance
+        hover = np.array([*start_xy, hover_z])
+        travel = float(np.linalg.norm(hover - pos0))
         steps_t = term.step_times                        # (H,) s after the plan's start
         state0 = world.state()
         base_yaw = float(state0.base[2]) if mobile else 0.0
-        offset = (start_xy - np.asarray(state0.base[:2])) if mobile else None
+        base0 = np.asarray(state0.base, dtype=float) if mobile else None
+        offset = (start_xy - base0[:2]) if mobile else None
+        carriage_mode = mobile and st.base_mode == 'carriage'
+
+        def carriage(tt):
+            """Scheduled base poses ``(M, 3)`` at times ``tt``: still until the stroke, then
+            moving with the reference point (the hand keeps its offset to the base)."""
+            tt = np.atleast_1d(np.asarray(tt, dtype=float))
+            out = np.repeat(base0[None], len(tt), 0)
+            ts = events['stroke_start']
+            if ts is None and phase == 2:
+                ts = t_phase + st.settle_time
+            if ts is not None:
+                out[:, :2] += profile.point_at(tt - ts) - start_xy
+            return out
+
+        def carriage_twist(tt):
+            """Scheduled base twists ``(M, 3)`` (base frame) at times ``tt``."""
+            d = 1e-3
+            v = (carriage(np.asarray(tt) + d) - carriage(np.asarray(tt) - d)) / (2 * d)
+            c, s_ = math.cos(base_yaw), math.sin(base_yaw)
+            return np.column_stack([c * v[:, 0] + s_ * v[:, 1], -s_ * v[:, 0] + c * v[:, 1],
+                                    v[:, 2]])
         goal_q = np.array([1.0, 0.0, 0.0, 0.0])
         planner.set_goal(np.array([*start_xy, hover_z]), goal_q)   # replaced below
 
@@ -246,7 +302,7 @@ class WipeRunner:
         push_windows = [(s * dt, s * dt + p.duration) for s, p in zip(push_steps, pushes)]
         keys = {'t': 1, 'ee': 3, 'tcp': 3, 'base': 3, 'f_true': 1, 'f_sensed': 1, 'f_cmd': 1,
                 'mode': 1, 'phase': 1, 's_ref': 1, 'ref_xy': 2, 'bad_contacts': 1, 'tilt': 1,
-                'n_points': 1}
+                'n_points': 1, 'twist': 3}
         rec = {k: np.zeros((n_max, w)) for k, w in keys.items()}
         lp = LowPass(fc.filter_cutoff, dt)
         events = {'touch_time': None, 'stroke_start': None, 'stroke_end': None,
@@ -261,6 +317,9 @@ class WipeRunner:
         normal_world = np.array([0.0, 0.0, 1.0])
         snap_times = []
         prev_pos = None
+        reference = None
+        servo = (BaseServo(st.base_gain, robot.base.max_velocity, st.base_acceleration)
+                 if mobile and st.base_servo else None)
         n = 0
         for k in range(n_max):
             t = k * dt
@@ -279,7 +338,8 @@ class WipeRunner:
             prev_pos = pos
             if phase == 0:
                 near = np.linalg.norm(pos - np.array([*start_xy, hover_z])) < st.hover_tolerance
-                if (near and vel < st.hover_speed) or t >= st.hover_timeout:
+                arrived = st.travel_speed * t >= travel
+                if arrived and ((near and vel < st.hover_speed) or t >= st.hover_timeout):
                     phase, t_phase = 1, t
                     events['hover_end'] = t
                     reg.start_approach()
@@ -294,7 +354,9 @@ class WipeRunner:
             elif phase == 3 and t - t_phase >= profile.duration:
                 phase, t_phase = 4, t
                 events['stroke_end'] = t
-            elif phase == 4 and t - t_phase >= st.end_hold:
+            elif phase == 4 and t - t_phase >= st.end_hold and (
+                    np.linalg.norm(tcp[:2] - end_xy) <= st.end_tolerance
+                    or t - t_phase >= st.end_timeout):
                 break
             s_ref = (profile.arc_at(t - events['stroke_start']) if phase >= 3 else 0.0)
 
@@ -302,7 +364,11 @@ class WipeRunner:
             if k % plan_div == 0:
                 th = t + steps_t
                 if phase == 0:
-                    pts = np.tile([*start_xy, hover_z], (len(th), 1))
+                    # The hover target travels from the hand's start at travel_speed, so the
+                    # planner tracks a moving point instead of lunging at a step (it overshot a
+                    # 3 cm hover clearance into the table on the mobile base).
+                    frac = np.clip(st.travel_speed * th / max(travel, 1e-9), 0.0, 1.0)
+                    pts = pos0[None] + frac[:, None] * (hover - pos0)[None]
                 elif phase == 1:
                     z = pos[2] - fc.approach_speed * steps_t
                     pts = np.column_stack([np.tile(start_xy, (len(th), 1)), z])
@@ -312,19 +378,29 @@ class WipeRunner:
                     else:
                         xy = profile.point_at(th - events['stroke_start'])
                     pts = np.column_stack([xy, np.full(len(th), surface_z)])
-                if mobile:
-                    c, s_ = math.cos(base_yaw), math.sin(base_yaw)
-                    off = np.array([c * offset[0] - s_ * offset[1],
-                                    s_ * offset[0] + c * offset[1]])
-                    term.set_targets(pts, pts[:, :2] - off, base_yaw)
+                if carriage_mode:
+                    # The planner's base stands still in its rollouts (no base noise); the
+                    # real base will travel on the schedule, so each hand target is moved
+                    # back by the base's scheduled travel over the horizon.
+                    b_now = carriage(t)[0]
+                    pts[:, :2] -= carriage(th)[:, :2] - b_now[:2]
+                    term.set_targets(pts)
+                elif mobile:
+                    term.set_targets(pts, pts[:, :2] - offset, base_yaw)
                 else:
                     term.set_targets(pts)
                 w0 = time.perf_counter()
                 planner.set_state(state)
                 plan = planner.optimize()
                 planner_ms.append((time.perf_counter() - w0) * 1e3)
+                reference = plan.reference
+                if carriage_mode:
+                    # The reference's base: the schedule, carried from the measured base.
+                    err = np.asarray(state.base, dtype=float) - carriage(t)[0]
+                    reference = replace(reference, base=carriage(reference.times) + err,
+                                        base_vel=carriage_twist(reference.times))
                 if controller is not None:
-                    controller.set_reference(plan.reference)
+                    controller.set_reference(reference)
                 else:
                     cmd = plan.command
             if controller is not None and k % ctrl_div == 0:
@@ -342,7 +418,14 @@ class WipeRunner:
                     n_arm = normal_world
                 tau = law.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd, mode,
                                  n_arm, f_cmd)
-                twist = np.asarray(cmd.base_twist, dtype=float) if mobile else np.zeros(3)
+                if servo is not None and carriage_mode:
+                    twist = servo.command(carriage(t)[0], carriage_twist(t)[0], state.base,
+                                          ctrl_div * dt)
+                elif servo is not None:
+                    ref_pose, ref_twist = base_reference(reference, t)
+                    twist = servo.command(ref_pose, ref_twist, state.base, ctrl_div * dt)
+                elif mobile:
+                    twist = np.asarray(cmd.base_twist, dtype=float)
 
             f_true, _, bad, n_pts = sensor.contact_summary()
             rec['tilt'][k] = math.acos(min(1.0, max(-1.0, float(r_ee[:, 2] @ tool_axis))))
@@ -352,6 +435,7 @@ class WipeRunner:
             rec['tcp'][k] = tcp
             if mobile:
                 rec['base'][k] = state.base
+                rec['twist'][k] = twist
             rec['f_true'][k] = f_true
             rec['f_sensed'][k] = f_sensed
             rec['f_cmd'][k] = reg.f_cmd
@@ -369,7 +453,7 @@ class WipeRunner:
         series = {k: (v[:n, 0] if v.shape[1] == 1 else v[:n]) for k, v in rec.items()}
         series['phase'] = series['phase'].astype(int)
         series['mode'] = series['mode'].astype(int)
-        _ = tool_axis, end_xy
+        _ = tool_axis
         return WipeRecord(task=task, mode=self.mode, seed=self.seed, dt=dt, series=series,
                           events=events, push_windows=push_windows,
                           info={'tool_length_m': tool_len, 'planner_ms_median':
@@ -377,6 +461,20 @@ class WipeRunner:
                                 'controller_ms_median': float(np.median(ctrl_ms))
                                 if ctrl_ms else None, 'profile_duration_s': profile.duration,
                                 'path_length_m': geom.length})
+
+
+def base_reference(ref, t):
+    """Base pose and twist of a planner reference at time ``t``.
+
+    :param ref: :class:`~hmppi_ros.core.types.Reference` with ``base`` and ``base_vel``
+    :param t: s
+    :returns: ``(pose (3,), twist (3,))``: the pose interpolated, the twist of the step in force
+    """
+    times = ref.times
+    pose = np.array([np.interp(t, times, ref.base[:, i]) for i in range(3)])
+    i = int(np.clip(np.searchsorted(times, t, side='right') - 1, 0, len(times) - 1))
+    twist = np.zeros(3) if ref.base_vel is None else np.asarray(ref.base_vel[i], dtype=float)
+    return pose, twist
 
 
 # ------------------------------------------------------------------------------------------
