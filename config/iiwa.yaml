@@ -59,9 +59,12 @@ hmppi_controller:
       progress_weight: 1.0
       velocity_weight: 2.0
       path_smoothing: 0.02    # rad
-    # Eq. 1 through the mass matrix: Kp = w^2 = 400, Kd = 2 w = 40 (rad/s^2 per rad) at 200 Hz
-    # holds an iiwa posture (DESIGN §7); w dt = 0.1, inside gain_margin.
+    # Eq. 1 through the mass matrix, Kp = w^2, Kd = 2 w (rad/s^2 per rad). w = 20 (Kp 400,
+    # Kd 40) holds an iiwa posture (DESIGN §7), but a 40 N lateral push on the light flange
+    # spins the wrist (joints 5 and 7 at 4-5 rad/s) into a flipped branch it took 11 s or
+    # more to leave; w = 40 (Kp 1600, Kd 80) halves that and reaches the compare goals faster
+    # (lock-step, seed 0: 10/10, median 2.84 s vs 3.32 s). w dt = 0.2 < gain_margin 0.3.
     pd_space: acceleration
-    pd_bandwidth: 20.0        # rad/s
+    pd_bandwidth: 40.0        # rad/s
     desired_blend: 0.2
     desired_max_error: 0.05   # rad

@@ -7,10 +7,10 @@ stalled, what a bad parameter message says) are unit-tested without starting ROS
 Reach (ours, from the robot description): the end-effector frame is at most ``reach`` from the
 shoulder (the second joint's axis, ``shoulder_height`` above the arm's base link, shifted by
 ``arm_mount`` on a mobile base). The ground plane of every world is ``z = 0``, and the hand
-extends beyond its frame: pointing down it touches the floor at the height
-:func:`hand_clearance` reads off the end-effector link's collision spheres (the Panda's hand
-sphere reaches 0.1 m, its fingertips' TCP offset being 0.1034 m), so no hand goal below
-``FLOOR_Z_M + hand_clearance`` counts as reachable.
+extends beyond its frame: pointing straight down (the goals' usual pose) its collision spheres
+reach :func:`hand_clearance` below the frame (the Panda's hand and fingers 0.124 m with the
+fitted spheres' padding, its TCP offset being 0.1034 m; the iiwa's flange 0.067 m), so no hand
+goal below ``FLOOR_Z_M + hand_clearance`` counts as reachable.
 """
 
 from dataclasses import dataclass
@@ -102,16 +102,16 @@ class Reach:
 
 
 def hand_clearance(robot):
-    """Return how far the hand reaches beyond its frame, m: its collision spheres' extent.
+    """Return how far below its frame the hand reaches when pointing straight down, m.
 
-    The largest ``|centre| + radius`` over the spheres on ``robot.ee_link`` bounds the hand in
-    every orientation (0 when the description lists none).
+    The largest ``centre_z + radius`` over the collision spheres on ``robot.ee_link``, in that
+    link's frame (its z axis points out of the flange; 0 when the description lists none).
 
     :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
     """
-    ext = [float(np.linalg.norm(s.center)) + s.radius for s in robot.collision_spheres
+    ext = [float(s.center[2]) + s.radius for s in robot.collision_spheres
            if s.link == robot.ee_link]
-    return max(ext, default=0.0)
+    return max(ext + [0.0])
 
 
 def min_hand_height(robot):
