@@ -2,44 +2,30 @@
 (the arm holds, then the restarted node picks the task up), the simulator killed and restarted
 (the others follow /clock back to zero and reach the goal again).
 
-Real processes in an isolated ROS_DOMAIN_ID (95-101, leased with a lock), localhost
-discovery; waits are on messages, log lines and exits, never fixed sleeps. The scenarios are
-hmppi_ros.tools.faults (also run by `hmppi faults`).
+Real processes in an isolated ROS_DOMAIN_ID (conftest's ``start_stack``), localhost
+discovery; waits are on messages, log lines and exits, never fixed sleeps, and every figure
+asserted is counted in sim time (the wall-clock ones are printed only: a loaded machine
+stretches them). The scenarios are hmppi_ros.tools.faults (also run by `hmppi faults`).
 """
-
-import os
 
 import numpy as np
 import pytest
 
 from hmppi_ros.core.config import config_path, load_config
 from hmppi_ros.tools import faults
-from hmppi_ros.stack.launch import Observer, Stack
 
 pytestmark = pytest.mark.ros
-DEFAULT_GOAL = load_config(config_path('fixed'), 'hmppi_planner').goal_position
+DEFAULT_GOAL, READY_HAND = faults.two_goals(config_path('fixed'))
 COMMAND_TIMEOUT_MS = 1e3 * load_config(config_path('fixed'), 'hmppi_sim').command_timeout
 
 
-def exclude_ids():
-    env = os.environ.get('ROS_DOMAIN_ID')
-    return [int(env)] if env and env.isdigit() else []
-
-
 @pytest.fixture
-def probe(tmp_path):
-    s = Stack(config_path('fixed'), tmp_path, domain_range=(95, 101), exclude=exclude_ids())
-    s.start()
-    obs = Observer(s.domain_id)
-    try:
-        p = faults.Probe(s, obs)
-        p.up()
-        yield p
-    finally:
-        obs.close()
-        codes = s.stop()
-    # The restarted nodes stop cleanly too.
-    assert codes == {'sim': 0, 'planner': 0, 'controller': 0}, f'{codes}\n{s.logs()}'
+def probe(start_stack):
+    # The restarted nodes must stop cleanly too: start_stack checks every exit code.
+    s, obs = start_stack('fixed')
+    p = faults.Probe(s, obs)
+    p.up(timeout=240.0)
+    return p
 
 
 def test_controller_then_planner_killed_mid_motion(probe):
@@ -49,13 +35,13 @@ def test_controller_then_planner_killed_mid_motion(probe):
     # The sim's watchdog: command_timeout after the last command, to the 1 ms physics step
     # (sim times are float sums of steps: allow half a step of rounding).
     assert COMMAND_TIMEOUT_MS - 0.5 <= f['hold_after_last_command_ms'] <= COMMAND_TIMEOUT_MS + 5
-    assert f['hold_after_kill_wall_ms'] < COMMAND_TIMEOUT_MS + 250.0  # a loaded machine
     assert f['drift_max_m'] < 0.1       # it brakes: a few cm of coasting
     assert f['drift_last_2s_m'] < 0.002  # and then stays put
     assert f['sim_diag_level'] == 1 and 'holding the arm' in f['sim_diag_message'], f
     assert f['restart_to_commands_s'] > 0.0 and f['restart_to_tracking_s'] > 0.0
 
-    g = faults.kill_planner(probe, goal=(0.45, -0.1, 0.45))
+    # Away from the default goal, so that the restarted planner has a way to go back.
+    g = faults.kill_planner(probe, goal=READY_HAND)
     print('planner killed:', g)
     assert g['drift_m'] < 0.01, g       # < 1 cm over 2 s while the planner is down
     assert g['controller_diag_level'] == 1 and 'holding' in g['controller_diag_message']

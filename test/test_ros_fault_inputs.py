@@ -2,27 +2,20 @@
 (exit 2, one line naming the key), bad goals, commands, references, joint states, pushes and
 parameter sets on the running stack, and over-limit torques on a lone simulator.
 
-Real processes in an isolated ROS_DOMAIN_ID (95-101, leased with a lock), localhost
-discovery; waits are on messages, log lines and exits, never fixed sleeps. The cases are
-hmppi_ros.tools.faults (also run by `hmppi faults`, which prints the same table).
+Real processes in an isolated ROS_DOMAIN_ID (conftest's ``domains`` / ``start_stack``),
+localhost discovery; waits are on messages, log lines and exits, never fixed sleeps. The cases
+are hmppi_ros.tools.faults (also run by `hmppi faults`, which prints the same table).
 """
-
-import os
 
 import pytest
 from std_srvs.srv import Trigger
 
 from hmppi_ros.core.config import config_path
-from hmppi_ros.tools import faults
 from hmppi_ros.stack.domain import DomainLease
-from hmppi_ros.stack.launch import Observer, ros_env, Stack
+from hmppi_ros.stack.launch import ros_env
+from hmppi_ros.tools import faults
 
 pytestmark = pytest.mark.ros
-
-
-def exclude_ids():
-    env = os.environ.get('ROS_DOMAIN_ID')
-    return [int(env)] if env and env.isdigit() else []
 
 
 def check(rows):
@@ -32,8 +25,8 @@ def check(rows):
     assert all(r['ok'] for r in rows), text
 
 
-def test_bad_startup_parameters_exit_cleanly():
-    lease = DomainLease(95, 101, exclude=exclude_ids())
+def test_bad_startup_parameters_exit_cleanly(domains):
+    lease = DomainLease(*domains['domain_range'], exclude=domains['exclude'])
     try:
         # The short list: one per node and the missing file (the other kinds of bad value
         # are covered in-process by test_reliability_params.py; `hmppi faults` runs all).
@@ -44,37 +37,23 @@ def test_bad_startup_parameters_exit_cleanly():
     assert len(rows) == len(faults.startup_cases(full=False))
 
 
-@pytest.fixture
-def stack(tmp_path, request):
-    nodes = getattr(request, 'param', ('sim', 'planner', 'controller'))
-    s = Stack(config_path('fixed'), tmp_path, nodes=nodes, domain_range=(95, 101),
-              exclude=exclude_ids())
-    s.start()
-    obs = Observer(s.domain_id)
-    try:
-        yield s, faults.Probe(s, obs)
-    finally:
-        obs.close()
-        codes = s.stop()
-    assert set(codes.values()) == {0}, f'{codes}\n{s.logs()}'
-
-
-def test_bad_input_to_the_running_stack(stack):
-    s, probe = stack
-    probe.up()
+def test_bad_input_to_the_running_stack(start_stack):
+    s, obs = start_stack('fixed')
+    probe = faults.Probe(s, obs)
+    probe.up(timeout=240.0)
     rows = faults.bad_inputs(probe)
     check(rows)
     assert not s.dead()
 
 
-@pytest.mark.parametrize('stack', [('sim',)], indirect=True)
-def test_lone_sim_clips_and_counts_over_limit_torques(stack):
-    s, probe = stack
-    probe.until(lambda: probe.poses and probe.diag('sim') is not None, 60.0, 'the sim')
+def test_lone_sim_clips_and_counts_over_limit_torques(start_stack):
+    s, obs = start_stack('fixed', nodes=('sim',))
+    probe = faults.Probe(s, obs)
+    probe.until(lambda: probe.poses and probe.diag('sim') is not None, 120.0, 'the sim')
     check([faults.clip_commands(probe)])
     # Back to the start pose for whoever looks next.
     cli = probe.node.create_client(Trigger, '/hmppi_sim/reset')
-    assert cli.wait_for_service(timeout_sec=20.0)
+    assert cli.wait_for_service(timeout_sec=30.0)
     fut = cli.call_async(Trigger.Request())
-    probe.until(fut.done, 20.0, '~/reset')
+    probe.until(fut.done, 30.0, '~/reset')
     assert fut.result().success

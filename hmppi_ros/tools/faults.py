@@ -9,6 +9,7 @@ message, a log line or a process exit with a timeout, never a fixed sleep; durat
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 import re
 import subprocess
@@ -18,12 +19,79 @@ import time
 
 import numpy as np
 
+from ..core.config import load_config
+from ..core.description import load_robot
+
 # Logged by the nodes on the watchdog transitions (see sim_node / controller_node).
 SIM_HOLD_LINE = 'no valid torque command'
 SIM_RESUME_LINE = 'torque commands resumed'
 CTRL_HOLD_LINE = 'holding at the last reference end'
 CTRL_TRACK_LINE = 'reference received: tracking'
+#: factor on every wait's timeout (hang guards): ``HMPPI_PATIENCE``, default 3
+PATIENCE = float(os.environ.get('HMPPI_PATIENCE', '3'))
 _LOG_STAMP = re.compile(r'^\[(\w+)\] \[(\d+\.\d+)\] \[[^\]]+\]: (.*)$')
+
+
+# --------------------------------------------------------------------------------------------
+# Robot facts (from the robot description the stack's config names).
+
+def stack_robot(params_file):
+    """Return the :class:`~hmppi_ros.core.description.RobotDescription` a stack runs.
+
+    :param params_file: the stack's parameter file
+    """
+    return load_robot(load_config(params_file, 'hmppi_sim').robot)
+
+
+_KINEMATICS = {}
+
+
+def kinematics(robot):
+    """Core's float64 :class:`~hmppi_ros.core.robot.ArmKinematics` of a robot (cached: the
+    URDF is parsed once per robot).
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    """
+    key = robot.source or robot.name
+    if key not in _KINEMATICS:
+        import torch
+
+        from ..core.robot import ArmKinematics
+        _KINEMATICS[key] = ArmKinematics(robot, dtype=torch.float64)
+    return _KINEMATICS[key]
+
+
+def hand_pose(robot, q, base=None):
+    """The hand pose of joint positions ``q`` through core's kinematics.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    :param q: ``(n_joints,)`` rad
+    :param base: ``(3,)`` base pose ``x, y, yaw`` (mobile; default the origin)
+    :returns: ``(position (3,), quaternion xyzw (4,))``
+    """
+    import torch
+
+    from ..core.rotations import matrix_to_quat
+    kin = kinematics(robot)
+    qt = torch.as_tensor(np.asarray(q, dtype=float)[None])
+    b = None
+    if robot.mobile:
+        b = torch.as_tensor(np.zeros((1, 3)) if base is None else np.asarray(base, float)[None])
+    p, r = kin.forward(qt, b)
+    return p[0].numpy(), np.asarray(matrix_to_quat(r[0].numpy()), dtype=float)
+
+
+def two_goals(params_file):
+    """Two reachable goal positions of a stack: the planner's configured goal and the hand
+    position of the robot's ready posture (where the sim starts).
+
+    :param params_file: the stack's parameter file
+    :returns: ``(configured (3,), ready (3,))``
+    """
+    cfg = load_config(params_file, 'hmppi_planner')
+    robot = stack_robot(params_file)
+    return (tuple(float(v) for v in cfg.goal_position),
+            tuple(float(v) for v in hand_pose(robot, robot.ready_q)[0]))
 
 
 def log_events(stack, name, text, after=0.0):
@@ -64,6 +132,7 @@ class Probe:
 
         from ..ros import base_node as bn
         self.stack, self.obs, self.node = stack, obs, obs.node
+        self.robot = stack_robot(stack.params_file)
         self.keep = keep
         self.poses = []        # (sim t, position (3,))
         self.diags = {}        # status name -> [(wall t, values)]
@@ -136,17 +205,29 @@ class Probe:
         return np.array(pts).reshape(-1, 3)
 
     # ------------------------------------------------------------------ waiting
+    def wait(self, predicate, timeout):
+        """Spin until ``predicate()``; return False after ``timeout`` times :data:`PATIENCE`.
+
+        Timeouts here are hang guards, never measurements: a loaded machine (a CPU hog beside
+        the suite) may take several times longer than a quiet one for the same sim-time event.
+
+        :param predicate: callable
+        :param timeout: wall s on a quiet machine
+        """
+        return self.obs.spin_until(predicate, timeout * PATIENCE)
+
     def until(self, predicate, timeout, what):
         """Spin until ``predicate()``; raise ``TimeoutError`` naming ``what`` otherwise.
 
         :param predicate: callable
-        :param timeout: wall s
+        :param timeout: wall s on a quiet machine (scaled by :data:`PATIENCE`)
         :param what: description for the error
         """
-        if not self.obs.spin_until(predicate, timeout):
+        if not self.wait(predicate, timeout):
             last = {n: self.diag(n) for n in ('sim', 'planner', 'controller')}
-            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}; hand at '
-                               f'{self.hand()}, speed {self.speed():.3f} m/s; last diagnostics '
+            raise TimeoutError(f'timed out after {timeout * PATIENCE:g} s waiting for {what}; '
+                               f'hand at {self.hand()}, speed {self.speed():.3f} m/s; last '
+                               f'diagnostics '
                                f'{last}\n{self.stack.logs(15)}')
 
     def until_sim(self, t, timeout=60.0):
@@ -412,7 +493,7 @@ def bad_startups(env, params_file, timeout=60.0, full=True):
 
     :param env: environment of the stack (its domain)
     :param params_file: the good parameter file the bad rule is added to
-    :param timeout: s per process
+    :param timeout: s per process on a quiet machine (a hang guard, scaled by PATIENCE)
     :param full: all cases of :func:`startup_cases`, else the short list
     :returns: ``[{input, produced, ok}]``: ok when the process exited 2 with one ``[error]``
         line naming the key and no traceback
@@ -427,7 +508,7 @@ def bad_startups(env, params_file, timeout=60.0, full=True):
     rows = []
     for what, node, args, p in procs:
         try:
-            text, _ = p.communicate(timeout=timeout)
+            text, _ = p.communicate(timeout=timeout * PATIENCE)
         except subprocess.TimeoutExpired:
             p.kill()
             text, _ = p.communicate()
@@ -442,22 +523,35 @@ def bad_startups(env, params_file, timeout=60.0, full=True):
     return rows
 
 
-def _reference_msg(stamp, n=3):
-    """Return a valid 7-joint reference with ``n`` knots at the ready pose.
+def _reference_msg(robot, stamp, n=3):
+    """Return a valid reference of the robot's joints with ``n`` knots at the ready pose.
 
+    Built field by field (not through the node's converter) so that it shows what a client
+    would send.
+
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription` (fixed base)
     :param stamp: header stamp, sim s
     :param n: knots
     """
-    from ..core.config import READY_Q
-    from ..core.types import Reference
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
     from ..ros import msgs
-    times = stamp + 0.1 * np.arange(n)
-    q = np.tile(READY_Q, (n, 1))
-    z = np.zeros_like(q)
-    return msgs.reference_to_trajectory(Reference(times, q, z, z, None, None))
+    msg = JointTrajectory()
+    msg.header.stamp = msgs.to_stamp(stamp)
+    msg.header.frame_id = 'world'
+    msg.joint_names = list(robot.joints)
+    zeros = [0.0] * robot.n_joints
+    for k in range(n):
+        pt = JointTrajectoryPoint()
+        pt.positions = [float(v) for v in robot.ready_q]
+        pt.velocities = list(zeros)
+        pt.accelerations = list(zeros)
+        pt.time_from_start = msgs.to_duration(0.1 * k)
+        msg.points.append(pt)
+    return msg
 
 
-def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
+def bad_inputs(probe, goal_ok=None, unreachable=None):
     """Feed bad goals, commands, references, joint states, pushes and parameter sets.
 
     The stack must run all three nodes (fixed base). Each row says what was sent and what the
@@ -465,8 +559,10 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
     ok when that is the documented behaviour and every node is still alive.
 
     :param probe: :class:`Probe` on a running stack
-    :param goal_ok: a reachable goal, sent first and last
-    :param unreachable: a goal beyond the arm's reach
+    :param goal_ok: a reachable goal, sent first and last (default: the hand position of the
+        ready posture)
+    :param unreachable: a goal beyond the arm's reach (default: 1.6 reaches in front of the
+        shoulder)
     :returns: ``[{input, produced, ok}]``
     """
     from rclpy.parameter import Parameter
@@ -479,6 +575,15 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
     from ..ros import base_node as bn
     from ..ros import msgs
     stack, node = probe.stack, probe.node
+    robot = probe.robot
+    _, ready_hand = two_goals(stack.params_file)
+    goal_ok = tuple(ready_hand) if goal_ok is None else tuple(goal_ok)
+    if unreachable is None:
+        unreachable = (round(1.6 * robot.reach, 3), 0.0, robot.shoulder_height)
+    # Goals that are well-formed but for the fault each case carries.
+    some = tuple(round(v, 3) for v in np.asarray(goal_ok) + np.array([0.05, 0.05, 0.05]))
+    below_floor = (round(0.6 * robot.reach, 3), 0.0, -0.2)
+    n = robot.n_joints
     rows = []
 
     def row(what, produced, ok):
@@ -491,7 +596,7 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
         def seen():
             box[:] = log_events(stack, name, text, after)
             return bool(box)
-        probe.obs.spin_until(seen, timeout)
+        probe.wait(seen, timeout)
         return box[0][1] if box else None
 
     def counter(name, key, start, timeout=15.0, resend=None):
@@ -503,22 +608,22 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
             d = probe.diag(name)
             box['v'] = None if d is None else d.get(key)
             return box['v'] is not None and box['v'] > start
-        probe.obs.spin_until(grown, timeout)
+        probe.wait(grown, timeout)
         return box.get('v')
 
     # ---- goals
     t_good = probe.send_goal(goal_ok)
     probe.until_goal(goal_ok)
     goal_cases = [
-        ('goal_pose with a NaN position', (math.nan, 0.0, 0.5), (1.0, 0, 0, 0), 'world',
+        ('goal_pose with a NaN position', (math.nan, some[1], some[2]), (1.0, 0, 0, 0),
+         'world', None, 'non-finite'),
+        ('goal_pose with an inf quaternion', some, (math.inf, 0, 0, 1), 'world',
          None, 'non-finite'),
-        ('goal_pose with an inf quaternion', (0.4, 0.0, 0.5), (math.inf, 0, 0, 1), 'world',
-         None, 'non-finite'),
-        ('goal_pose with a zero quaternion', (0.4, 0.0, 0.5), (0, 0, 0, 0), 'world', None,
+        ('goal_pose with a zero quaternion', some, (0, 0, 0, 0), 'world', None,
          'zero quaternion'),
-        ('goal_pose in frame base_link', (0.4, 0.0, 0.5), (1.0, 0, 0, 0), 'base_link', None,
+        ('goal_pose in frame base_link', some, (1.0, 0, 0, 0), 'base_link', None,
          'not the world frame'),
-        ('goal_pose stamped before the last accepted goal', (0.4, 0.0, 0.5), (1.0, 0, 0, 0),
+        ('goal_pose stamped before the last accepted goal', some, (1.0, 0, 0, 0),
          'world', max(t_good - 0.5, 0.001), 'older than the last accepted goal'),
     ]
     for what, pos, quat, frame, stamp, expect in goal_cases:
@@ -536,7 +641,7 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
         f'"{d["_message"]}"', d.get('rejected_goals', 0) >= len(goal_cases))
 
     t0 = time.time()
-    probe.send_goal((0.45, -0.1, 0.45), (2.0, 0.0, 0.0, 0.0))
+    probe.send_goal(some, (2.0, 0.0, 0.0, 0.0))
     line = logged('planner', 'normalised', t0)
     row('goal_pose with quaternion (2, 0, 0, 0) (norm 2)', f'planner: "{line}"; accepted',
         line is not None)
@@ -548,11 +653,11 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
     def reported():
         d = probe.diag('planner', t0)
         return d is not None and d.get('goal_reachable') is False
-    probe.obs.spin_until(reported, 15.0)
+    probe.wait(reported, 15.0)
     d = probe.diag('planner')
     target = np.asarray(d.get('planner_target', [0.0] * 3))
     # "As close as it can": the hand heads for the reachable target.
-    probe.obs.spin_until(lambda: np.linalg.norm(probe.hand() - target) < 0.05, 30.0)
+    probe.wait(lambda: np.linalg.norm(probe.hand() - target) < 0.05, 30.0)
     gap = float(np.linalg.norm(probe.hand() - target))
     row(f'goal_pose {list(unreachable)} (beyond the arm\'s reach)',
         f'planner: "{line}"; diagnostics level {d["_level"]}, goal_reachable '
@@ -560,18 +665,19 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
         line is not None and d.get('goal_reachable') is False and d['_level'] == 1
         and gap < 0.05)
     t0 = time.time()
-    probe.send_goal((0.5, 0.0, -0.2))
+    probe.send_goal(below_floor)
     line = logged('planner', 'unreachable', t0)
-    row('goal_pose (0.5, 0, -0.2) (below the floor)', f'planner: "{line}"',
+    row(f'goal_pose {list(below_floor)} (below the floor)', f'planner: "{line}"',
         line is not None and 'touch the floor' in line)
 
     # ---- torque commands (dropped by the sim; the controller keeps commanding)
     pub_cmd = node.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                     bn.QOS_RELIABLE)
     for what, data, expect in (
-            ('effort_controller/commands with 6 values', [0.0] * 6, 'got 6'),
-            ('effort_controller/commands with a NaN', [0.0] * 6 + [math.nan], 'nan'),
-            ('effort_controller/commands with an inf', [math.inf] + [0.0] * 6, 'inf')):
+            (f'effort_controller/commands with {n - 1} values', [0.0] * (n - 1),
+             f'got {n - 1}'),
+            ('effort_controller/commands with a NaN', [0.0] * (n - 1) + [math.nan], 'nan'),
+            ('effort_controller/commands with an inf', [math.inf] + [0.0] * (n - 1), 'inf')):
         t0 = time.time()
         n0 = (probe.diag('sim') or {}).get('dropped_commands', 0)
         msg = Float64MultiArray()
@@ -587,24 +693,25 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
                 last[0] = time.monotonic()
             lines[:] = [ln for _, ln in log_events(stack, 'sim', 'dropped', t0) if expect in ln]
         v = counter('sim', 'dropped_commands', n0, resend=resend)
-        probe.obs.spin_until(lambda: resend() or lines, 10.0)
+        probe.wait(lambda: resend() or lines, 10.0)
         row(what, f'sim: "{lines[0] if lines else None}"; dropped_commands {n0} -> {v}',
             v is not None and v > n0 and lines)
 
     # ---- references (controller)
     pub_ref = node.create_publisher(JointTrajectory, 'reference_trajectory', bn.QOS_RELIABLE)
     now = probe.sim_now()
-    missing = _reference_msg(now)
-    missing.joint_names = missing.joint_names[:6]
+    missing = _reference_msg(robot, now)
+    missing.joint_names = missing.joint_names[:-1]
     for pt in missing.points:
-        pt.positions = pt.positions[:6]
-        pt.velocities = pt.velocities[:6]
-        pt.accelerations = pt.accelerations[:6]
-    nan_ref = _reference_msg(now)
-    nan_ref.points[1].positions[2] = math.nan
-    back = _reference_msg(now)
+        pt.positions = pt.positions[:-1]
+        pt.velocities = pt.velocities[:-1]
+        pt.accelerations = pt.accelerations[:-1]
+    nan_ref = _reference_msg(robot, now)
+    nan_ref.points[1].positions[min(2, n - 1)] = math.nan
+    back = _reference_msg(robot, now)
     back.points[2].time_from_start = back.points[1].time_from_start
-    for what, msg, expect in (('reference_trajectory lacking panda_joint7', missing, 'lacks'),
+    for what, msg, expect in ((f'reference_trajectory lacking {robot.joints[-1]}', missing,
+                               'lacks'),
                               ('reference_trajectory with a NaN knot', nan_ref, 'non-finite'),
                               ('reference_trajectory with non-increasing times', back,
                                'must increase')):
@@ -614,7 +721,7 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
         row(what, f'controller: "{line}"', line is not None and expect in line)
     t0 = time.time()
     n0 = (probe.diag('controller') or {}).get('ignored_out_of_order', 0)
-    pub_ref.publish(_reference_msg(max(probe.sim_now() - 2.0, 0.001)))
+    pub_ref.publish(_reference_msg(robot, max(probe.sim_now() - 2.0, 0.001)))
     line = logged('controller', 'ignored reference_trajectory', t0)
     row('reference_trajectory stamped 2 s before the last accepted', f'controller: "{line}"',
         line is not None)
@@ -622,15 +729,19 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
     # ---- joint states (planner and controller ignore the old one, skip the NaN one)
     pub_js = node.create_publisher(JointState, 'joint_states', bn.QOS_RELIABLE)
     t0 = time.time()
-    old = msgs.joint_state(msgs.to_stamp(max(probe.sim_now() - 1.0, 0.001)), np.zeros(7),
-                           np.zeros(7), np.zeros(7))
+    old = JointState()
+    old.header.stamp = msgs.to_stamp(max(probe.sim_now() - 1.0, 0.001))
+    old.name = list(robot.joints)
+    old.position = [0.0] * n
+    old.velocity = [0.0] * n
+    old.effort = [0.0] * n
     last = [0.0]
 
     def resend_old():
         if time.monotonic() - last[0] > 0.2:
             pub_js.publish(old)
             last[0] = time.monotonic()
-    probe.obs.spin_until(lambda: resend_old() or (
+    probe.wait(lambda: resend_old() or (
         log_events(stack, 'controller', 'ignored joint_states', t0)
         and log_events(stack, 'planner', 'ignored joint_states', t0)), 15.0)
     lc = log_events(stack, 'controller', 'ignored joint_states', t0)
@@ -641,18 +752,18 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
 
     # ---- pushes (Trigger refuses with the reason) and parameter sets
     pc_sim = AsyncParameterClient(node, '/hmppi_sim')
-    pc_sim.wait_for_services(timeout_sec=20.0)
+    pc_sim.wait_for_services(timeout_sec=20.0 * PATIENCE)
     push = node.create_client(Trigger, '/hmppi_sim/push')
-    push.wait_for_service(timeout_sec=20.0)
+    push.wait_for_service(timeout_sec=20.0 * PATIENCE)
 
     def set_params(client, params):
         fut = client.set_parameters(params)
-        probe.obs.spin_until(fut.done, 20.0)
+        probe.wait(fut.done, 20.0)
         return fut.result().results if fut.done() else None
 
     def call_push():
         fut = push.call_async(Trigger.Request())
-        probe.obs.spin_until(fut.done, 20.0)
+        probe.wait(fut.done, 20.0)
         return fut.result() if fut.done() else None
 
     for what, params, expect in (
@@ -673,8 +784,8 @@ def bad_inputs(probe, goal_ok=(0.45, -0.1, 0.45), unreachable=(1.4, 0.0, 0.5)):
 
     pc_plan = AsyncParameterClient(node, '/hmppi_planner')
     pc_ctrl = AsyncParameterClient(node, '/hmppi_controller')
-    pc_plan.wait_for_services(timeout_sec=20.0)
-    pc_ctrl.wait_for_services(timeout_sec=20.0)
+    pc_plan.wait_for_services(timeout_sec=20.0 * PATIENCE)
+    pc_ctrl.wait_for_services(timeout_sec=20.0 * PATIENCE)
     for what, client, param, expect in (
             ('set hmppi_sim push.force = [nan, 0, 0]', pc_sim,
              Parameter('push.force', Parameter.Type.DOUBLE_ARRAY, [math.nan, 0.0, 0.0]),
@@ -708,7 +819,9 @@ def clip_commands(probe, pub=None):
     """Send an over-limit torque command to a lone sim; it is clipped and counted.
 
     Run on a sim without a controller: the command is applied (clipped) until the sim's
-    ``command_timeout``, which jolts the arm, so the caller resets the sim afterwards.
+    ``command_timeout``, which jolts the arm, so the caller resets the sim afterwards. The
+    command exceeds the robot's ``tau_max`` on the first and the last joint (by 15 % and 67 %);
+    the torque the sim reports on ``joint_states`` must stay within ``tau_max``.
 
     :param probe: :class:`Probe` on a stack holding at least the sim
     :param pub: optional publisher of ``effort_controller/commands``
@@ -719,32 +832,42 @@ def clip_commands(probe, pub=None):
 
     from ..ros import base_node as bn
     from ..ros import msgs
-    from ..core.config import TAU_MAX
     node = probe.node
+    robot = probe.robot
+    tau_max = np.asarray(robot.tau_max, dtype=float)
     pub = pub or node.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                        bn.QOS_RELIABLE)
     efforts = []
-    node.create_subscription(JointState, 'joint_states', lambda m: efforts.append(
-        msgs.joint_state_arrays(m)[2]) if len(efforts) < 20000 else None, bn.QOS_SENSOR)
+
+    def on_js(m):
+        if len(efforts) < 20000:
+            lookup = dict(zip(m.name, m.effort))
+            efforts.append([lookup.get(j, 0.0) for j in robot.joints])
+    node.create_subscription(JointState, 'joint_states', on_js, bn.QOS_SENSOR)
     n0 = (probe.diag('sim') or {}).get('clipped_commands', 0)
-    tau = [100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0]
+    tau = np.zeros(robot.n_joints)
+    tau[0], tau[-1] = 1.15 * tau_max[0], 1.67 * tau_max[-1]
+    tau = [round(float(v), 2) for v in tau]
     last = [0.0]
 
     def resend():
         if time.monotonic() - last[0] > 0.2:
-            pub.publish(msgs.float64_array(tau))
+            msg = Float64MultiArray()
+            msg.data = tau
+            pub.publish(msg)
             last[0] = time.monotonic()
 
     def counted():
         resend()
         d = probe.diag('sim')
         return d is not None and d.get('clipped_commands', 0) > n0 and d.get('clipped_steps', 0)
-    probe.obs.spin_until(counted, 15.0)
+    probe.wait(counted, 30.0)
     d = probe.diag('sim') or {}
-    peak = np.max(np.abs(np.array(efforts)), axis=0) if efforts else np.zeros(7)
-    within = bool(np.all(peak <= np.asarray(TAU_MAX) + 1e-9))
-    line = (log_events(probe.stack, 'sim', 'beyond the Franka limits') or [(0, None)])[-1][1]
-    return {'input': f'effort_controller/commands {tau} (beyond 87 / 12 N*m)',
+    peak = np.max(np.abs(np.array(efforts)), axis=0) if efforts else np.zeros(robot.n_joints)
+    within = bool(np.all(peak <= tau_max + 1e-9))
+    line = (log_events(probe.stack, 'sim', 'torque command beyond') or [(0, None)])[-1][1]
+    return {'input': f'effort_controller/commands {tau} (beyond tau_max {tau_max[0]:g} / '
+                     f'{tau_max[-1]:g} N*m)',
             'produced': f'sim: "{line}"; clipped_commands {d.get("clipped_commands")}, '
                         f'clipped_steps {d.get("clipped_steps")}; applied |tau| peak '
                         f'{np.round(peak, 2).tolist()}',
@@ -771,53 +894,52 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog='hmppi faults', description=(
         'Fault injection on a fresh three-node stack (fixed base): bad start-up parameters, '
         'bad input, the controller and the planner killed mid-motion, the simulator '
-        'restarted. Prints what each produced; exit 0 when every check passed.'))
+        'restarted. With --fuzz S: instead, S seconds of random messages on every topic and '
+        'service the nodes take, then a goal must be reached. Prints what each produced; '
+        'exit 0 when every check passed.'))
+    p.add_argument('--fuzz', type=float, metavar='S',
+                   help='fuzz for S wall seconds (hmppi_ros.tools.fuzz) instead of the '
+                        'scenarios')
+    p.add_argument('--seed', type=int, default=0, help='fuzz random seed')
+    p.add_argument('--rate', type=float, default=100.0,
+                   help='fuzz messages and service calls per second, all targets together')
+    p.add_argument('--skip-target', action='append', default=[], metavar='NAME',
+                   help='a topic or service the fuzz leaves out (repeatable), e.g. /clock')
+    p.add_argument('--config', default='fixed',
+                   help='stack config: fixed, mobile, iiwa or a params file (fuzz only; the '
+                        'scenarios need a fixed base)')
+    p.add_argument('--domains', type=int, nargs=2, default=(0, 101), metavar=('LO', 'HI'),
+                   help='ROS_DOMAIN_IDs to lease the stack\'s own domain from')
     p.add_argument('--json', help='also write the results to this file')
     p.add_argument('--log-dir', help='node logs (default: a temporary folder)')
     p.add_argument('--skip', action='append', default=[],
                    choices=('startup', 'inputs', 'controller', 'planner', 'sim'),
                    help='leave a part out (repeatable)')
     args = p.parse_args(argv)
+    if args.fuzz is not None and not args.fuzz > 0:
+        p.error('--fuzz must be > 0 seconds')
+    if not args.rate > 0:
+        p.error('--rate must be > 0')
     log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix='hmppi_faults_'))
-    params = config_path('fixed')
+    params = config_path(args.config)
+    if args.fuzz is None and stack_robot(params).mobile:
+        p.error('the fault scenarios need a fixed-base config (--fuzz runs on any)')
     result = {'log_dir': str(log_dir)}
     ok = True
-    stack = Stack(params, log_dir / 'stack').start()
+    stack = Stack(params, log_dir / 'stack', domain_range=tuple(args.domains)).start()
     obs = Observer(stack.domain_id, 'hmppi_faults')
     try:
         probe = Probe(stack, obs)
-        if 'startup' not in args.skip:
-            rows = bad_startups(stack.env, params)
-            print('== bad start-up parameters')
-            print_rows(rows)
-            result['startup'] = rows
-            ok &= all(r['ok'] for r in rows)
-        probe.up()
-        if 'inputs' not in args.skip:
-            rows = bad_inputs(probe)
-            print('== bad input to the running stack')
-            print_rows(rows)
-            result['inputs'] = rows
-            ok &= all(r['ok'] for r in rows)
-        def controller():
-            # Towards the default goal, so that the restarted planner later has a way to go.
-            probe.send_goal((0.5, 0.2, 0.4))
-            probe.until_goal((0.5, 0.2, 0.4))
-            probe.until_moving()
-            return kill_controller(probe)
-
-        for key, title, fn in (
-                ('controller', 'controller killed mid-motion', controller),
-                ('planner', 'planner killed mid-motion', lambda: kill_planner(
-                    probe, goal=(0.45, -0.1, 0.45))),
-                ('sim', 'simulator killed and restarted', lambda: restart_sim(probe))):
-            if key in args.skip:
-                continue
-            figures = fn()
-            print(f'== {title}')
-            for k, v in figures.items():
-                print(f'  {k}: {_fmt(v)}')
-            result[key] = figures
+        if args.fuzz is not None:
+            from . import fuzz
+            probe.up(timeout=240.0)
+            res = fuzz.fuzz(probe, args.fuzz, seed=args.seed, rate=args.rate,
+                            skip=args.skip_target, out=print)
+            fuzz.report(res)
+            result['fuzz'] = res
+            ok = res['ok']
+        else:
+            ok = _scenarios(args, stack, probe, params, result)
         dead = stack.dead()
         result['dead_at_end'] = dead
         ok &= not dead
@@ -826,8 +948,47 @@ def main(argv=None):
         result['exit_codes'] = stack.stop()
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2, default=_plain))
-    print(f'logs in {log_dir}')
+    print(f'exit codes {result["exit_codes"]}; logs in {log_dir}')
     return 0 if ok else 1
+
+
+def _scenarios(args, stack, probe, params, result):
+    """The fault scenarios of ``hmppi faults``; return True when every row passed."""
+    ok = True
+    if 'startup' not in args.skip:
+        rows = bad_startups(stack.env, params)
+        print('== bad start-up parameters')
+        print_rows(rows)
+        result['startup'] = rows
+        ok &= all(r['ok'] for r in rows)
+    probe.up()
+    if 'inputs' not in args.skip:
+        rows = bad_inputs(probe)
+        print('== bad input to the running stack')
+        print_rows(rows)
+        result['inputs'] = rows
+        ok &= all(r['ok'] for r in rows)
+    configured, ready = two_goals(params)
+
+    def controller():
+        # Towards the configured goal, so that the restarted planner later has a way to go.
+        probe.send_goal(configured)
+        probe.until_goal(configured)
+        probe.until_moving()
+        return kill_controller(probe)
+
+    for key, title, fn in (
+            ('controller', 'controller killed mid-motion', controller),
+            ('planner', 'planner killed mid-motion', lambda: kill_planner(probe, goal=ready)),
+            ('sim', 'simulator killed and restarted', lambda: restart_sim(probe))):
+        if key in args.skip:
+            continue
+        figures = fn()
+        print(f'== {title}')
+        for k, v in figures.items():
+            print(f'  {k}: {_fmt(v)}')
+        result[key] = figures
+    return ok
 
 
 def _fmt(v):
