@@ -27,6 +27,7 @@ the planner's lines when a new plan came.
 
 import argparse
 from bisect import bisect_right
+import contextlib
 from dataclasses import dataclass, field
 import io
 import math
@@ -48,6 +49,7 @@ DEFAULT_RATE_HZ = 30.0
 TRAIL_POINTS = 3000
 TRAIL_STEP_M = 0.005
 HAND_TRAIL_S = 5.0
+COUNTER_PERIOD_S = 0.2
 FT_ARROW_M_PER_N = 0.01
 CAMERA_POSITION = (1.25, -1.0, 0.85)
 CAMERA_LOOK_AT = (0.3, 0.0, 0.35)
@@ -447,9 +449,15 @@ class SceneView:
     def __init__(self, host='127.0.0.1', port=DEFAULT_PORT, actions=None, shapes=(),
                  collision_meshes=False, title='hmppi view'):
         import viser
+        import yourdfpy  # noqa: F401 - the URDF loader's imports (trimesh) before serving
         self.viser = viser
-        self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
-        self.server.gui.configure_theme(control_width='medium', show_logo=False)
+        with contextlib.redirect_stdout(io.StringIO()):   # viser's banner; we print the URL
+            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        # No share button, and no share request served: a share URL tunnels the page through
+        # viser's public relay, and nothing here may reach the network.
+        self.server.request_share_url = lambda *args, **kwargs: None
+        self.server.gui.configure_theme(control_width='medium', show_logo=False,
+                                        show_share_button=False)
         sc = self.server.scene
         sc.set_up_direction('+z')
         self.server.initial_camera.position = CAMERA_POSITION
@@ -490,7 +498,7 @@ class SceneView:
         self.md_status = gui.add_markdown('**status:** waiting for `/diagnostics`')
         self.md_rate = gui.add_markdown('scene updates: -')
         self.layers = {}
-        with gui.add_folder('Layers', expand_by_default=False):
+        with gui.add_folder('Layers'):
             for key, label in (('robot', 'robot'), ('plan', 'plan and rollouts'),
                                ('trails', 'trails'), ('forces', 'pushes and F/T')):
                 box = gui.add_checkbox(label, True)
@@ -648,8 +656,16 @@ class SceneView:
             if snap.diagnostics:
                 self._draw_status(snap.diagnostics)
             self.frames += 1
-            self.md_rate.content = f'scene updates: {self.frames}' + (
-                f' · {snap.note}' if snap.note else '')
+            now = time.monotonic()
+            if now - self.counter_shown >= COUNTER_PERIOD_S:
+                # The counter is text in the panel: re-rendered by the page at 5 Hz, not 30.
+                self.counter_shown = now
+                robot = 'robot drawn' if self.robot is not None else \
+                    'loading the robot' if self.description else 'waiting for robot_description'
+                self.md_rate.content = f'scene updates: {self.frames} · {robot}' + (
+                    f' · {snap.note}' if snap.note else '')
+
+    counter_shown = 0.0
 
     def _draw_path(self, msg):
         from ..ros.viz import path_positions
