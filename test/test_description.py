@@ -1,4 +1,4 @@
-"""Robot descriptions: the shipped ones load with their facts; bad ones fail naming file and key."""
+"""Robot descriptions: the shipped ones load with their facts; bad ones name file and key."""
 
 import textwrap
 

@@ -111,3 +111,27 @@ def test_model_is_the_simulated_arm(world):
         tau_world = pb.calculateInverseDynamics(world.body, q.tolist(), qd.tolist(), [0.0] * 7,
                                                 physicsClientId=world.client_id)
         np.testing.assert_allclose(model.bias(q, qd), tau_world, atol=1e-10)
+
+
+def test_hold_damping_is_capped_on_the_light_flange(world):
+    """2 N*m*s/rad of plain damping, applied every 1 ms step, spins the iiwa's flange up
+    (M_77 = 6e-4 kg*m^2, d dt / M = 3.3); the world's hold caps it per joint and holds."""
+    d = world.stable_damping(2.0, ROBOT.ready_q)
+    assert d[6] == pytest.approx(0.5 * 6e-4 / world.dt, rel=0.05) and np.all(d[:6] == 2.0)
+    model = world.dynamics_model()
+    world.reset()
+    for _ in range(300):
+        q, qd = world.joint_state()
+        world.step(model.bias(q, qd) - 2.0 * qd)
+    assert np.abs(world.joint_state()[1]).max() > 1.0        # plain damping: unstable
+    world.reset()
+    p0 = world.ee_pose()[0]
+    for _ in range(2000):
+        world.step(world.hold_torque(2.0))
+    assert np.abs(world.joint_state()[1]).max() < 1e-6
+    assert np.linalg.norm(world.ee_pose()[0] - p0) < 1e-6 and world.clip_count == 0
+
+
+def test_panda_hold_damping_unchanged():
+    with World(SimConfig(robot='fixed')) as w:
+        np.testing.assert_array_equal(w.stable_damping(2.0, load_robot('fixed').ready_q), 2.0)

@@ -4,8 +4,8 @@ The loop is what the sim node does every tick: read the joint state, compute a t
 simulator's model (gravity and Coriolis compensation plus a little joint damping), and step;
 on the mobile robot the base follows a twist that changes every second, so the wheels re-steer.
 
-Run ``python -m hmppi_ros.sim.bench`` for every robot description (``--robot NAME`` for one). Timings on a shared machine are noisy:
-the figure is the best of a few repeats, with the median beside it, in wall time and in this
+Run ``python -m hmppi_ros.sim.bench`` for every robot description (``--robot NAME`` for
+one). Timings on a shared machine are noisy: the figure is the best of a few repeats, with the median beside it, in wall time and in this
 process's CPU time (which leaves out the time other processes held the core: the capacity of
 one free core).
 """
@@ -37,6 +37,8 @@ def realtime_factor(robot='mobile', seconds=1.0, repeats=3, damping=2.0):
     world = World(SimConfig(robot=robot))
     try:
         model = world.dynamics_model()
+        # Capped once at the start pose (the iiwa's flange is too light for 2 N*m*s/rad).
+        damping = world.stable_damping(damping)
         n = int(round(seconds / world.dt))
         per_twist = int(round(1.0 / world.dt))
         factors, cpu = [], []

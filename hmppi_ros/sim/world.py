@@ -58,6 +58,10 @@ STEER_INERTIA = [5e-4, 5e-4, 5e-4]
 
 # Steer error below which a wheel counts as facing its target, rad (cos = 0.99995).
 ALIGNED_TOLERANCE = 0.01
+# Largest d_i dt / M_ii of a plain joint damping d applied explicitly each physics step. The
+# iiwa's flange has M_77 = 6e-4 kg*m^2: 2 N*m*s/rad at 1 kHz is 3.3 there and the joint spins
+# up within 50 ms (measured); the Panda's wrist (M_77 = 0.0045) keeps its 2 N*m*s/rad.
+DAMPING_MARGIN = 0.5
 
 
 def display_available():
@@ -520,15 +524,32 @@ class World:
             self._dynamics = PyBulletDynamics(self.robot, gravity=self.cfg.gravity)
         return self._dynamics
 
+    def stable_damping(self, damping, q=None):
+        """Per-joint joint damping capped so that explicit stepping stays stable.
+
+        ``d_i = min(damping, DAMPING_MARGIN * M_ii(q) / dt)``: a light joint (the iiwa's
+        flange) gets less damping than the configured value, the others get it unchanged.
+
+        :param damping: wanted damping, N*m*s/rad (scalar or ``(n,)``)
+        :param q: ``(n,)`` posture for ``M``; default the measured one
+        :returns: ``(n,)`` N*m*s/rad
+        """
+        q = self.joint_state()[0] if q is None else np.asarray(q, dtype=float)
+        m = np.diag(self.dynamics_model().mass_matrix(q))
+        return np.minimum(np.broadcast_to(np.asarray(damping, dtype=float), m.shape),
+                          DAMPING_MARGIN * m / self.dt)
+
     def hold_torque(self, damping=None):
-        """Torque that holds the arm where it is: ``C qd + g - damping * qd``.
+        """Torque that holds the arm where it is: ``C qd + g - d * qd``.
+
+        ``d`` is ``damping`` capped per joint by :meth:`stable_damping`.
 
         :param damping: joint damping, N*m*s/rad; default ``cfg.hold_damping``
         :returns: ``(n,)`` N*m (not clipped; :meth:`step` clips)
         """
         d = self.cfg.hold_damping if damping is None else float(damping)
         q, qd = self.joint_state()
-        return self.dynamics_model().bias(q, qd) - d * qd
+        return self.dynamics_model().bias(q, qd) - self.stable_damping(d, q) * qd
 
     def set_base_pose(self, x, y, yaw):
         """Teleport the base (mobile only): ``base_link`` at ``(x, y, 0)`` with heading ``yaw``.
