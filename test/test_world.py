@@ -202,3 +202,152 @@ def test_differentiable_kernels_agree_and_give_the_surface_normal():
                      requires_grad=True)
     smooth.nearest(p).sum().backward()
     assert p.grad.tolist() == [pytest.approx(list(U)), pytest.approx([0.0, 0.0, 1.0])]
+
+
+# --------------------------------------------------------------------------------------------
+# Draft cost terms (core/obstacle_cost_draft.py): move with them into core/costs/.
+
+from hmppi_ros.core.costs import Rollout  # noqa: E402
+from hmppi_ros.core.description import load_robot  # noqa: E402
+from hmppi_ros.core.obstacle_cost_draft import (draft_context, link_joint_depths,  # noqa: E402
+                                                ObstacleCost, ObstacleCostConfig,
+                                                ReferenceSpheres, self_collision_pairs,
+                                                SelfCollisionCost, SelfCollisionCostConfig)
+from hmppi_ros.core.robot import ArmKinematics  # noqa: E402
+
+
+def rollout_of(q, base=None):
+    """A (K, H) rollout with only positions (the terms read q and base)."""
+    return Rollout(q, q, q, torch.zeros(q.shape[1], dtype=q.dtype), base, base, None)
+
+
+@pytest.mark.parametrize('name', ['fixed', 'mobile', 'iiwa'])
+def test_sphere_centres_match_pytorch_kinematics(name):
+    robot = load_robot(name)
+    ctx = draft_context(robot, None, torch.float64, horizon=4)
+    term = ObstacleCost(ObstacleCostConfig(), ctx)
+    g = torch.Generator().manual_seed(2)
+    q = torch.as_tensor(robot.ready_q) + 0.7 * torch.randn(3, 4, robot.n_joints, generator=g,
+                                                           dtype=torch.float64)
+    base = None
+    if robot.mobile:
+        base = torch.randn(3, 4, 3, generator=g, dtype=torch.float64)
+    ref = ReferenceSpheres(robot).points(q.reshape(12, -1),
+                                         None if base is None else base.reshape(12, 3))
+    assert torch.allclose(term.centers(rollout_of(q, base)), ref, atol=1e-12)
+
+
+def ready_spheres(robot, base=None):
+    """Sphere centres (pytorch-kinematics) and radii at the ready pose, ``(S, 3)``, ``(S,)``."""
+    ref = ReferenceSpheres(robot)
+    q = torch.as_tensor(robot.ready_q, dtype=torch.float64)[None]
+    b = None if base is None else torch.as_tensor(base, dtype=torch.float64)[None]
+    return ref.points(q, b)[0], ref.radii
+
+
+def ball_cost(centres, radii, ball, ball_radius, weight, margin):
+    """The obstacle cost of one ball, sphere by sphere with plain sphere-sphere distances."""
+    ball = torch.as_tensor(ball, dtype=torch.float64)
+    gaps = (centres - ball).norm(dim=-1) - radii - ball_radius
+    return weight * torch.relu(margin - gaps).sum().item(), gaps
+
+
+def test_obstacle_cost_is_weighted_intrusion_into_the_margin():
+    robot = load_robot('fixed')
+    centres, radii = ready_spheres(robot)
+    k = int(torch.argmin(centres[:, 2] - radii))          # the lowest sphere (hand pointing down)
+    # a ball 0.02 below that sphere: clearance 0.02, 0.03 inside the 0.05 margin
+    ball = (centres[k] - torch.tensor([0.0, 0.0, radii[k] + 0.05 + 0.02],
+                                      dtype=torch.float64)).tolist()
+    expected, gaps = ball_cost(centres, radii, ball, 0.05, 200.0, 0.05)
+    assert float(gaps.min()) == pytest.approx(0.02)
+    world = parse_world({'obstacles': [{'name': 'ball', 'type': 'sphere', 'position': ball,
+                                        'radius': 0.05}]})
+    term = ObstacleCost(ObstacleCostConfig(weight=200.0, margin=0.05),
+                        draft_context(robot, world, torch.float64, horizon=2))
+    q = torch.as_tensor(robot.ready_q, dtype=torch.float64).expand(1, 2, -1)
+    clear = term.clearances(rollout_of(q))
+    assert clear[0, 0].tolist() == pytest.approx(gaps.tolist(), abs=1e-9)
+    assert expected >= 200.0 * 0.03
+    assert term(rollout_of(q)).tolist() == [pytest.approx([expected] * 2)]
+
+
+def test_obstacle_cost_world_switch_and_allowed_contact():
+    robot = load_robot('fixed')
+    centres, radii = ready_spheres(robot)
+    k = int(torch.argmin(centres[:, 2] - radii))
+    top = float(centres[k, 2] - radii[k]) - 0.01      # 0.01 below the lowest sphere
+    table = {'name': 'table', 'type': 'box', 'position': [0.0, 0.0, top - 0.05],
+             'size': [2.0, 2.0, 0.1], 'contact': 'allowed'}     # under every sphere
+    world = parse_world({'obstacles': [table]})
+    q = torch.as_tensor(robot.ready_q, dtype=torch.float64).expand(2, 3, -1)
+    ctx = draft_context(robot, world, torch.float64, horizon=3)
+    assert torch.all(ObstacleCost(ObstacleCostConfig(), ctx)(rollout_of(q)) == 0.0)
+    strict = ObstacleCost(ObstacleCostConfig(weight=100.0, include_allowed=True), ctx)
+    heights = centres[:, 2] - radii - top                # each sphere's gap above the top
+    expected = 100.0 * torch.relu(0.05 - heights).sum().item()
+    assert expected >= 100.0 * 0.04
+    assert strict(rollout_of(q))[0, 0].item() == pytest.approx(expected)
+    strict.set_world(empty_world())
+    assert torch.all(strict(rollout_of(q)) == 0.0)
+    strict.set_world(None)
+    assert torch.all(strict(rollout_of(q)) == 0.0)
+
+
+def test_mobile_obstacle_cost_follows_the_base():
+    robot = load_robot('mobile')
+    pose = [1.0, 2.0, math.pi / 2]
+    centres, radii = ready_spheres(robot, pose)
+    # turned 90 degrees at (1, 2): the base sphere at (0.15, 0.15, 0.22) in the base frame
+    # sits at (1 - 0.15, 2 + 0.15, 0.22) in the world
+    k = len(robot.collision_spheres) + [s.center for s in robot.base.collision_spheres].index(
+        (0.15, 0.15, 0.22))
+    assert centres[k].tolist() == pytest.approx([0.85, 2.15, 0.22])
+    ball = [0.85, 2.15, 0.22 + float(radii[k]) + 0.04 + 0.1]     # 0.04 above that sphere
+    expected, gaps = ball_cost(centres, radii, ball, 0.1, 10.0, 0.05)
+    assert float(gaps[k]) == pytest.approx(0.04)
+    world = parse_world({'obstacles': [{'name': 'post', 'type': 'sphere', 'position': ball,
+                                        'radius': 0.1}]})
+    term = ObstacleCost(ObstacleCostConfig(weight=10.0, margin=0.05),
+                        draft_context(robot, world, torch.float64, horizon=1))
+    q = torch.as_tensor(robot.ready_q, dtype=torch.float64).view(1, 1, -1)
+    base = torch.tensor([[pose]], dtype=torch.float64)
+    assert term.clearances(rollout_of(q, base))[0, 0].tolist() == pytest.approx(
+        gaps.tolist(), abs=1e-9)
+    assert float(term(rollout_of(q, base))) == pytest.approx(expected)
+    assert expected >= 10.0 * 0.01
+    # at the origin the same post is far away
+    assert float(term(rollout_of(q, torch.zeros(1, 1, 3, dtype=torch.float64)))) == 0.0
+
+
+def test_self_collision_pairs_skip_neighbours_and_ready_overlaps():
+    robot = load_robot('mobile')
+    kin = ArmKinematics(robot, dtype=torch.float64)
+    depth = link_joint_depths(kin)
+    assert depth['panda_link8'] == depth['panda_link7'] == depth['panda_hand'] == 7
+    assert depth['base_link'] == depth['panda_link0'] == 0
+    i, j = self_collision_pairs(robot, margin=0.02, kin=kin)
+    links = kin.sphere_links
+    pairs = [(links[a], links[b]) for a, b in zip(i.tolist(), j.tolist())]
+    assert pairs
+    assert all(abs(depth[a] - depth[b]) >= 2 for a, b in pairs)
+    assert not {('panda_link7', 'panda_hand'), ('panda_link1', 'base_link')} & set(pairs)
+    assert ('panda_hand', 'base_link') in pairs                  # the hand can hit the base
+    centres, radii = ready_spheres(robot)
+    gaps = [(centres[a] - centres[b]).norm().item() - radii[a].item() - radii[b].item()
+            for a, b in zip(i.tolist(), j.tolist())]
+    assert min(gaps) >= 0.02                                   # clear at the ready pose
+
+
+def test_self_collision_cost_zero_at_ready_positive_when_folded():
+    robot = load_robot('fixed')
+    term = SelfCollisionCost(SelfCollisionCostConfig(weight=100.0, margin=0.02),
+                             draft_context(robot, None, torch.float64, horizon=2))
+    ready = torch.as_tensor(robot.ready_q, dtype=torch.float64)
+    folded = ready.clone()
+    folded[1], folded[3], folded[5] = 1.7, -3.0, 0.0     # elbow folded, hand swung to the base
+    q = torch.stack([ready, folded]).view(2, 1, -1).expand(2, 2, -1)
+    cost = term(rollout_of(q))
+    assert torch.all(cost[0] == 0.0)
+    assert float(term.gaps(rollout_of(q))[1, 0].min()) < 0.0
+    assert torch.all(cost[1] > 1.0)

@@ -322,3 +322,113 @@ class ReferenceSpheres:
         x = c * local[..., 0] - s * local[..., 1] + base[:, 0:1]
         y = s * local[..., 0] + c * local[..., 1] + base[:, 1:2]
         return torch.stack([x, y, local[..., 2]], -1)
+
+
+def bench(world_file='wall', robot=None, repeats=5, calls=10, seed=0):
+    """Time the terms at the planner's and the controller's sizes, A/B alternated.
+
+    Rounds alternate the plain planner step, the step with ``obstacle`` and with ``obstacle``
+    plus ``self_collision`` (then the same for the controller), so a machine whose load drifts
+    biases no variant; each figure is the median over rounds of a mean over ``calls`` calls,
+    with one torch thread as in the nodes. The terms are also timed alone on a ``1000 x 20``
+    rollout, with their parts (sphere FK, distances).
+
+    :param world_file: shipped world name or world-file path
+    :param robot: robot description name (default: the world's ``robot``, else ``fixed``)
+    :param repeats: alternating rounds
+    :param calls: calls per round and variant
+    :param seed: random seed of the rollouts
+    :returns: ``{name: ms}``
+    """
+    # Deliberately lazy: only the benchmark needs the planner and the controller.
+    import statistics
+    import time
+
+    import numpy as np
+
+    from .config import config_path, load_config
+    from .costs import Rollout
+    from .energy import EnergyController
+    from .storm import StormPlanner
+    from .types import RobotState
+    from .world import load_world, resolve_world
+
+    torch.set_num_threads(1)
+    world = load_world(resolve_world(world_file))
+    desc = load_robot(robot or world.robot or 'fixed')
+
+    def timed(f):
+        f()
+        t = time.perf_counter()
+        for _ in range(calls):
+            f()
+        return (time.perf_counter() - t) / calls * 1e3
+
+    # The terms alone, 1000 x 20.
+    ctx = draft_context(desc, world, horizon=20)
+    obstacle = ObstacleCost(ObstacleCostConfig(), ctx)
+    self_col = SelfCollisionCost(SelfCollisionCostConfig(), ctx)
+    g = torch.Generator().manual_seed(seed)
+    n = desc.n_joints
+    q = (torch.as_tensor(desc.ready_q, dtype=torch.float32)[:, None, None]
+         + 0.3 * torch.randn(n, 1000, 20, generator=g)).permute(1, 2, 0)   # joint-major view
+    base = (0.2 * torch.randn(1000, 20, 3, generator=g)) if desc.mobile else None
+    rollout = Rollout(q, q, q, ctx.dt, base, base, None)
+    parts = {
+        'sphere_fk_1000x20': lambda: obstacle.kin.points(_rows(q)),
+        'ee_fk_1000x20': lambda: obstacle.kin.forward_world(_rows(q)),
+        'obstacle_distances_1000x20': lambda: obstacle.geometry.nearest_xyz(*xyz),
+        'obstacle_term_1000x20': lambda: obstacle(rollout),
+        'self_collision_term_1000x20': lambda: self_col(rollout),
+    }
+    xyz = obstacle.columns(rollout)
+
+    # Whole steps: the node configs' planner and controller, with and without the terms.
+    cfg_file = config_path(desc.name)
+    variants = {}
+    state = RobotState(q=np.asarray(desc.ready_q, float), qd=np.zeros(n),
+                       base=np.zeros(3) if desc.mobile else None,
+                       base_vel=np.zeros(3) if desc.mobile else None)
+    goal = (world.goals[0]['position'], world.goals[0]['orientation']) if world.goals else (
+        [0.5, 0.2, 0.4], [1.0, 0.0, 0.0, 0.0])
+    for label, extra in (('', ()), ('+obstacle', ('obstacle',)),
+                         ('+obstacle+self', ('obstacle', 'self_collision'))):
+        planner = StormPlanner(load_config(cfg_file, 'hmppi_planner'))
+        controller = EnergyController(load_config(cfg_file, 'hmppi_controller'))
+        for m in (planner, controller):
+            grid = m.integrator.dt if m is planner else m._dt_grid
+            c = draft_context(desc, world, m.dtype, m.device, dt=grid)
+            for name in extra:
+                m.terms.append(ObstacleCost(ObstacleCostConfig(), c) if name == 'obstacle'
+                               else SelfCollisionCost(SelfCollisionCostConfig(), c))
+        planner.set_goal(*goal)
+        controller.set_goal(*goal)
+        planner.set_state(state)
+        plan = planner.optimize()
+        controller.set_reference(plan.reference)
+        times = [0.0]
+
+        def planner_step(p=planner):
+            times[0] += 0.1
+            p.set_state(RobotState(q=state.q, qd=state.qd, base=state.base,
+                                   base_vel=state.base_vel, time=times[0]))
+            p.optimize()
+
+        def controller_step(c=controller):
+            times[0] += 0.005
+            c.step(RobotState(q=state.q, qd=state.qd, base=state.base,
+                              base_vel=state.base_vel, time=times[0]))
+
+        variants[f'planner_step{label}'] = planner_step
+        variants[f'controller_step{label}'] = controller_step
+    samples = {k: [] for k in list(parts) + list(variants)}
+    for _ in range(repeats):
+        for k, f in list(variants.items()) + list(parts.items()):
+            samples[k].append(timed(f))
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
+if __name__ == '__main__':
+    import json
+    import sys
+    print(json.dumps(bench(*sys.argv[1:2]), indent=1))
