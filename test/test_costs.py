@@ -10,15 +10,20 @@ import torch
 from hmppi_ros.core.config import (BaseGoalCostConfig, CoordinationConfig,
                                    EquilibriumCostConfig, PlannerConfig, PoseCostConfig,
                                    StopCostConfig)
-from hmppi_ros.core.costs import (BaseGoalCost, build_costs, CoordinationCost, CostContext,
-                                  EquilibriumCost, PoseCost, Rollout, StopCost, total_cost)
+from hmppi_ros.core.costs import (BaseGoalCost, build_costs, COST_TERMS, CoordinationCost,
+                                  CostContext, CostManager, EquilibriumCost, PoseCost, Rollout,
+                                  StopCost, TaskPoseCost, total_cost)
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.core.robot import Frames
 
 F64 = torch.float64
+FIXED = load_robot('fixed')
+N = FIXED.n_joints
 
 
-def ctx(mobile=False, dt=(0.1, 0.1, 0.1, 0.1), arm_mount=(0.0, 0.0, 0.34)):
-    return CostContext(mobile=mobile, dtype=F64, device=torch.device('cpu'),
+def ctx(mobile=False, dt=(0.1, 0.1, 0.1, 0.1), arm_mount=(0.0, 0.0, 0.34), robot=None):
+    robot = load_robot(robot or ('mobile' if mobile else 'fixed'))
+    return CostContext(robot, dtype=F64, device=torch.device('cpu'),
                        dt=torch.tensor(dt, dtype=F64), arm_mount=arm_mount)
 
 
@@ -40,7 +45,7 @@ def frames(positions, rotations):
 
 
 def rollout(k=1, h=1, q=None, qd=None, base=None, base_vel=None, ee=None):
-    z = torch.zeros(k, h, 7, dtype=F64)
+    z = torch.zeros(k, h, N, dtype=F64)
     return Rollout(q=z if q is None else q, qd=z if qd is None else qd, qdd=z,
                    dt=torch.full((h,), 0.1, dtype=F64), base=base, base_vel=base_vel, ee=ee)
 
@@ -74,9 +79,9 @@ def test_pose_cost_rotated_goal_matches_matrix_formula():
 
 
 def test_equilibrium_cost_by_hand():
-    cfg = EquilibriumCostConfig(weight=2.0, posture=[0.0] * 7,
+    cfg = EquilibriumCostConfig(weight=2.0, posture=[0.0] * N,
                                 joint_weights=[1, 1, 1, 1, 1, 0.5, 0.5])
-    q = torch.zeros(1, 2, 7, dtype=F64)
+    q = torch.zeros(1, 2, N, dtype=F64)
     q[0, 0, 0] = 0.3
     q[0, 0, 6] = 0.8      # weighted by 0.5 -> 0.4
     c = EquilibriumCost(cfg, ctx())(rollout(h=2, q=q))
@@ -98,7 +103,7 @@ def test_base_goal_cost_by_hand_with_standoff_and_mount():
 
 def test_stop_cost_by_hand():
     term = StopCost(StopCostConfig(weight=100.0, max_deceleration=1.5), ctx())
-    qd = torch.zeros(1, 4, 7, dtype=F64)
+    qd = torch.zeros(1, 4, N, dtype=F64)
     qd[..., 0] = 0.5
     qd[..., 1] = -0.5
     c = term(rollout(h=4, qd=qd))
@@ -113,11 +118,11 @@ def test_coordination_blend_by_hand():
     term = CoordinationCost(cfg, ctx(True, arm_mount=(0.0, 0.0, 0.34)))
     # Goal at shoulder height, exactly `reach` ahead of the first base pose, 2*reach of the
     # second: s = 0.5 and sigmoid(10).
-    shoulder_z = 0.34 + 0.333
+    shoulder_z = 0.34 + load_robot('mobile').shoulder_height
     term.set_goal(torch.tensor([0.75, 0.0, shoulder_z], dtype=F64), torch.eye(3, dtype=F64))
     base = torch.tensor([[[0.0, 0.0, 0.3], [-0.75, 0.0, 0.0]]], dtype=F64)
     vel = torch.tensor([[[0.2, 0.0, 0.0], [0.2, 0.0, 0.0]]], dtype=F64)
-    qd = torch.zeros(1, 2, 7, dtype=F64)
+    qd = torch.zeros(1, 2, N, dtype=F64)
     qd[..., 0] = 1.0
     c = term(rollout(h=2, qd=qd, base=base, base_vel=vel)).numpy()[0]
     s_far = 1.0 / (1.0 + math.exp(-10.0))
@@ -142,9 +147,98 @@ def test_build_costs_skips_mobile_only_terms_on_fixed_base():
 def test_total_cost_sums_terms():
     cfg = PlannerConfig()
     terms = build_costs(['equilibrium', 'velocity'], cfg, ctx())
-    q = torch.tensor(cfg.equilibrium.posture, dtype=F64).expand(1, 1, 7).clone()
+    q = torch.tensor(cfg.equilibrium.posture, dtype=F64).expand(1, 1, N).clone()
     q[0, 0, 0] += 0.1
-    qd = torch.full((1, 1, 7), 0.1, dtype=F64)
+    qd = torch.full((1, 1, N), 0.1, dtype=F64)
     c = total_cost(terms, rollout(q=q, qd=qd))
-    expected = cfg.equilibrium.weight * 0.1 + cfg.velocity.weight * 7 * 0.01
+    expected = cfg.equilibrium.weight * 0.1 + cfg.velocity.weight * N * 0.01
     assert float(c) == pytest.approx(expected, rel=1e-12)
+
+
+# ------------------------------------------------------------------------------------------
+# Registry, manager and robot facts.
+
+def test_build_costs_rejects_a_name_listed_twice():
+    cfg = PlannerConfig()
+    with pytest.raises(ValueError, match='listed twice'):
+        build_costs(['velocity', 'velocity'], cfg, ctx())
+
+
+def test_every_term_has_one_class_and_the_package_exports_it():
+    import hmppi_ros.core.costs as pkg
+    for name, cls in COST_TERMS.items():
+        assert cls.name == name
+        if not name.startswith('_test'):
+            assert getattr(pkg, cls.__name__) is cls, name
+    assert COST_TERMS['task_pose'] is TaskPoseCost and issubclass(TaskPoseCost, PoseCost)
+
+
+def test_cost_manager_sums_and_reports_shares_by_hand():
+    cfg = PlannerConfig()
+    terms = build_costs(['equilibrium', 'velocity'], cfg, ctx())
+    manager = CostManager(terms)
+    assert manager.names == ['equilibrium', 'velocity'] and not manager.needs_ee
+    posture = torch.tensor(cfg.equilibrium.posture, dtype=F64)
+    q = posture.expand(2, 2, N).clone()
+    qd = torch.zeros(2, 2, N, dtype=F64)
+    # Sample 1, step 0: joint 0 off by 0.2 rad (weight 1) and every joint at 1 rad/s.
+    q[1, 0, 0] += 0.2
+    qd[1, 0] = 1.0
+    c = manager(rollout(k=2, h=2, q=q, qd=qd))
+    eq = cfg.equilibrium.weight * 0.2          # eta * ||W d|| = 0.3 * 0.2 = 0.06
+    vel = cfg.velocity.weight * N * 1.0          # 0.01 * 7 = 0.07
+    np.testing.assert_allclose(c.numpy(), [[0.0, 0.0], [eq + vel, 0.0]], rtol=1e-12)
+    values = manager.term_costs(1)
+    assert values == pytest.approx({'equilibrium': eq, 'velocity': vel}, rel=1e-12)
+    shares = manager.shares(1)
+    assert shares == pytest.approx({'equilibrium': eq / (eq + vel),
+                                    'velocity': vel / (eq + vel)}, rel=1e-12)
+    # Step weights (a discount) scale each step: step 1 costs nothing here, so the same.
+    assert manager.shares(1, torch.tensor([1.0, 0.5], dtype=F64)) == pytest.approx(shares)
+    assert manager.shares(0) == {'equilibrium': 0.0, 'velocity': 0.0}, 'zero total'
+    assert CostManager([]).shares(0) == {}
+
+
+def test_joint_limits_come_from_the_robot_description():
+    cfg = PlannerConfig()
+    cfg.joint_limits.margin = 0.0
+    for name in ('fixed', 'iiwa'):
+        robot = load_robot(name)
+        (term,) = build_costs(['joint_limits'], cfg, ctx(robot=name))
+        q = torch.tensor(robot.q_max, dtype=F64).expand(1, 2, N).clone()
+        q[0, 1, 0] += 0.3          # 0.3 rad past the first joint's upper limit
+        c = term(rollout(h=2, q=q))
+        np.testing.assert_allclose(c.numpy(), [[0.0, cfg.joint_limits.weight * 0.3]],
+                                   rtol=1e-9, atol=1e-9)
+        qd = torch.tensor(robot.qd_max, dtype=F64).expand(1, 1, N).clone()
+        qd[0, 0, 3] += 0.5
+        mid = torch.tensor((robot.q_min + robot.q_max) / 2, dtype=F64).expand(1, 1, N)
+        c = term(rollout(q=mid, qd=qd))
+        assert float(c) == pytest.approx(cfg.joint_limits.weight * 0.5, rel=1e-9)
+
+
+def test_equilibrium_defaults_to_the_robot_posture_and_checks_lengths():
+    robot = load_robot('iiwa')
+    term = EquilibriumCost(EquilibriumCostConfig(weight=1.0), ctx(robot='iiwa'))
+    np.testing.assert_allclose(term.posture.numpy(), robot.ready_q)
+    q = torch.tensor(robot.ready_q, dtype=F64).expand(1, 1, N)
+    assert float(term(rollout(q=q))) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match='posture needs'):
+        EquilibriumCost(EquilibriumCostConfig(posture=[0.0] * (N - 1)), ctx())
+
+
+def test_cost_context_needs_a_robot_description():
+    dt = torch.zeros(2, dtype=F64)
+    with pytest.raises(TypeError, match='RobotDescription'):
+        CostContext('fixed', F64, torch.device('cpu'), dt)
+    with pytest.raises(ValueError, match='robot='):
+        CostContext(dtype=F64, dt=dt)
+    with pytest.raises(ValueError, match='dt'):
+        CostContext(load_robot('fixed'))
+    with pytest.raises(ValueError, match='contradicts'):
+        CostContext(load_robot('fixed'), dt=dt, mobile=True)
+    c = CostContext(load_robot('mobile'), F64, torch.device('cpu'), dt)
+    assert c.mobile and c.arm_mount == tuple(load_robot('mobile').arm_mount)
+    # Callers written before robot descriptions (mobile=..., no robot) get the shipped ones.
+    assert CostContext(mobile=True, dtype=F64, dt=dt).robot is load_robot('mobile')
+    assert CostContext(mobile=False, dtype=F64, dt=dt).robot is load_robot('fixed')

@@ -42,9 +42,9 @@ def test_integration_matrices_small_case():
 
 def loop_rollout(q0, qd0, qdd, dt, base0=None, twist=None):
     """Eq. 4-6 one step at a time (the reference for the batched form)."""
-    k, h, _ = qdd.shape
-    q = np.zeros((k, h, 7))
-    qd = np.zeros((k, h, 7))
+    k, h, n = qdd.shape
+    q = np.zeros((k, h, n))
+    qd = np.zeros((k, h, n))
     base = np.zeros((k, h, 3))
     for i in range(k):
         qi, qdi = q0.copy(), qd0.copy()
@@ -115,3 +115,35 @@ def test_rollout_accepts_joint_major_views_without_copy():
     r = integ.rollout(torch.zeros(7), torch.zeros(7), buf.permute(1, 2, 0))
     assert r.qdd.data_ptr() == buf.data_ptr()
     assert r.q.permute(2, 0, 1).is_contiguous()
+
+
+def test_any_joint_count_and_the_base_after_it():
+    # Three joints plus the base: the integrator takes n from the action size.
+    rng = np.random.default_rng(4)
+    dt = [0.1, 0.2, 0.3]
+    actions = rng.normal(size=(2, 3, 6))
+    q0, qd0 = rng.normal(size=3), rng.normal(size=3)
+    r = Integrator(dt, mobile=True, dtype=torch.float64).rollout(
+        torch.tensor(q0), torch.tensor(qd0), torch.tensor(actions),
+        torch.tensor([0.0, 0.0, 0.0], dtype=torch.float64))
+    q, qd, _ = loop_rollout(q0, qd0, actions[..., :3], np.asarray(dt))
+    assert r.q.shape == (2, 3, 3) and r.base.shape == (2, 3, 3)
+    np.testing.assert_allclose(r.q.numpy(), q, atol=1e-12)
+    np.testing.assert_allclose(r.qd.numpy(), qd, atol=1e-12)
+    np.testing.assert_allclose(r.base_vel.numpy(), actions[..., 3:])
+
+
+def test_joint_major_rollout_keeps_its_planes_and_state_rows_match():
+    from hmppi_ros.core.dynamics import state_rows
+    integ = Integrator([0.1] * 4, mobile=True, dtype=torch.float64)
+    a = torch.randn(10, 5, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    r = integ.rollout_joint_major(torch.zeros(7, dtype=torch.float64),
+                                  torch.zeros(7, dtype=torch.float64), a,
+                                  torch.zeros(3, dtype=torch.float64))
+    assert r.q_jm.shape == (7, 5, 4) and r.q.data_ptr() == r.q_jm.data_ptr()
+    # Row k * H + h of the stacked state is (q, base) at sample k, step h, in both layouts.
+    rows = state_rows(r.q, r.base)
+    same = state_rows(r.q.contiguous(), r.base.contiguous())
+    torch.testing.assert_close(rows, same)
+    torch.testing.assert_close(rows[2 * 4 + 3], torch.cat([r.q[2, 3], r.base[2, 3]]))
+    torch.testing.assert_close(state_rows(r.q)[7], r.q[1, 3])

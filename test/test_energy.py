@@ -12,19 +12,25 @@ import numpy as np
 import pytest
 import torch
 
-from hmppi_ros.core.config import ControllerConfig, READY_Q
+from hmppi_ros.core.config import ControllerConfig
 from hmppi_ros.core.costs import build_costs, CostContext, Rollout
-from hmppi_ros.core.energy import EnergyController, wrap_angle
+from hmppi_ros.core.description import load_robot
+from hmppi_ros.core.energy import EnergyController
+from hmppi_ros.core.rotations import wrap_angle
 from hmppi_ros.core.types import Reference, RobotState
 
-READY = np.array(READY_Q)
+FIXED = load_robot('fixed')
+N = FIXED.n_joints
+READY = np.asarray(FIXED.ready_q)
 
 
 def energy_term(mobile=False, dtype=torch.float64, **fields):
-    cfg = ControllerConfig(robot='mobile' if mobile else 'fixed')
+    robot = 'mobile' if mobile else 'fixed'
+    cfg = ControllerConfig(robot=robot)
     for k, v in fields.items():
         setattr(cfg.energy, k, v)
-    ctx = CostContext(mobile, dtype, torch.device('cpu'), torch.full((2,), 0.02, dtype=dtype))
+    ctx = CostContext(load_robot(robot), dtype, torch.device('cpu'),
+                      torch.full((2,), 0.02, dtype=dtype))
     (term,) = build_costs(['energy'], cfg, ctx)
     return term
 
@@ -55,10 +61,10 @@ def hand_phi(knots):
     return arc[-1] - arc
 
 
-def lift(points2d, dim=7):
+def lift(points2d, dim=N):
     """Embed 2-D points in joint space around the ready pose (only joints 1, 2 move)."""
     p = np.asarray(points2d, dtype=float)
-    out = np.tile(READY[:dim] if dim <= 7 else np.r_[READY, 0, 0, 0], (len(p), 1))
+    out = np.tile(READY[:dim] if dim <= N else np.r_[READY, 0, 0, 0], (len(p), 1))
     out[:, :2] += p
     return out
 
@@ -96,12 +102,12 @@ def test_energy_hand_computation_on_tiny_polyline():
 def test_energy_matches_brute_force_with_smoothing_and_velocity():
     rng = np.random.default_rng(3)
     term = energy_term(dtype=torch.float32)
-    knots = READY + np.cumsum(rng.normal(0.0, 0.05, (20, 7)), axis=0)
-    vel = rng.normal(0.0, 0.3, (20, 7))
+    knots = READY + np.cumsum(rng.normal(0.0, 0.05, (20, N)), axis=0)
+    vel = rng.normal(0.0, 0.3, (20, N))
     term.set_reference(knots, vel)
     phi = hand_phi(knots)
-    x = knots[rng.integers(0, 20, 400)] + rng.normal(0.0, 0.08, (400, 7))
-    xd = rng.normal(0.0, 0.5, (400, 7))
+    x = knots[rng.integers(0, 20, 400)] + rng.normal(0.0, 0.08, (400, N))
+    xd = rng.normal(0.0, 0.5, (400, N))
     cfg = term.cfg
     expected = []
     for xi, vi in zip(x, xd):
@@ -134,7 +140,7 @@ def test_energy_degenerate_segments_and_single_knot():
     np.testing.assert_allclose(out['c_p'].numpy(), [0.5, 0.0], atol=1e-12)
     np.testing.assert_allclose(out['c_q'].numpy(), [0.0, 0.0], atol=1e-12)
     with pytest.raises(ValueError):
-        term.set_reference(np.full((3, 7), np.nan))
+        term.set_reference(np.full((3, N), np.nan))
 
 
 def test_energy_is_a_cost_term_over_k_h():
@@ -179,7 +185,7 @@ def polyline_error(x, knots):
 
 
 def run_fixed(ctrl, ref, pushes, duration):
-    q, qd, t, dt = READY.copy(), np.zeros(7), 0.0, 1.0 / RATE
+    q, qd, t, dt = READY.copy(), np.zeros(N), 0.0, 1.0 / RATE
     log = []
     push_steps = {int(round(tp * RATE)): tp for tp in pushes}
     for k in range(int(round(duration * RATE))):
@@ -239,7 +245,7 @@ def test_blend_one_makes_desired_state_the_measurement():
     cfg.desired_blend = 1.0
     ctrl = EnergyController(cfg)
     ctrl.set_reference(curved_reference())
-    q, qd = READY.copy(), np.zeros(7)
+    q, qd = READY.copy(), np.zeros(N)
     for k in range(5):
         cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=k / RATE))
         np.testing.assert_array_equal(cmd.q_des, q)
@@ -254,7 +260,7 @@ def test_desired_state_follows_integration_and_is_capped():
     ctrl = EnergyController(cfg)
     ref = curved_reference()
     ctrl.set_reference(ref)
-    q, qd, dt = READY.copy(), np.zeros(7), 1.0 / RATE
+    q, qd, dt = READY.copy(), np.zeros(N), 1.0 / RATE
     first = ctrl.step(RobotState(q.copy(), qd.copy(), time=0.0))
     np.testing.assert_allclose(first.q_des, q)
     np.testing.assert_allclose(first.qd_des, qd)
@@ -278,7 +284,7 @@ def test_desired_state_follows_integration_and_is_capped():
 def test_holds_without_reference_and_is_deterministic():
     def run():
         ctrl = EnergyController(ControllerConfig())
-        q, qd, dt, out = READY + 0.0, np.zeros(7), 1.0 / RATE, []
+        q, qd, dt, out = READY + 0.0, np.zeros(N), 1.0 / RATE, []
         for k in range(100):
             cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=k * dt))
             qd = qd + cmd.qdd * dt
@@ -312,7 +318,8 @@ def test_mobile_base_follows_reference_across_yaw_wrap():
     ctrl.set_reference(Reference(times, q, qd, np.zeros_like(q), base, base_vel))
     knots = np.c_[q, base[:, :2], yaw]
 
-    x, xd, b, dt, t = READY.copy(), np.zeros(7), np.array([0.0, 0.0, 2.9]), 1.0 / RATE, 0.0
+    x, xd, b, t = READY.copy(), np.zeros(N), np.array([0.0, 0.0, 2.9]), 0.0
+    dt = 1.0 / RATE
     errors, speeds = [], []
     for k in range(int(4.0 * RATE)):
         if k == int(1.0 * RATE):
@@ -349,18 +356,18 @@ def test_task_pose_term_reuses_the_planner_pose_cost():
     assert [t.name for t in ctrl.terms] == cfg.costs
     ctrl.set_reference(curved_reference())
     ctrl.set_goal([0.5, 0.2, 0.4], [1.0, 0.0, 0.0, 0.0])
-    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(7), time=0.0))
+    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(N), time=0.0))
     assert np.all(np.isfinite(cmd.qdd)) and cmd.info['cost'] > 0
 
 
 def test_mobile_first_heading_takes_the_reference_branch():
     ctrl = EnergyController(ControllerConfig(robot='mobile'))
     hold = np.array([[0.0, 0.0, math.pi - 0.01]])
-    z = np.zeros((1, 7))
+    z = np.zeros((1, N))
     ctrl.set_reference(Reference(np.zeros(1), READY[None], z, z, hold, np.zeros((1, 3))))
     # -pi + 0.01 is 0.02 rad from the knot, not 2 pi - 0.02.
     base = np.array([0.0, 0.0, -math.pi + 0.01])
-    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(7), base, np.zeros(3), 0.0))
+    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(N), base, np.zeros(3), 0.0))
     offset = ctrl.distance_to_reference(READY, base)
     assert abs(offset[9]) == pytest.approx(0.02, abs=1e-5)
     assert abs(cmd.base_twist[2]) < 1.0
@@ -370,14 +377,14 @@ def test_mobile_parked_reference_commands_zero_twist_and_twist_is_rate_limited()
     cfg = ControllerConfig(robot='mobile')
     ctrl = EnergyController(cfg)
     base = np.array([0.5, -0.2, 0.3])
-    n = np.zeros((3, 7))
+    n = np.zeros((3, N))
     # A parked plan: the base neither moves nor is meant to. The noisy MPPI mean would be a
     # few mm/s in a random direction every step, re-steering the wheels.
     parked = Reference(np.array([0.0, 0.5, 1.0]), np.tile(READY, (3, 1)), n, n,
                        np.tile(base, (3, 1)), np.zeros((3, 3)))
     ctrl.set_reference(parked)
     for k in range(20):
-        cmd = ctrl.step(RobotState(READY.copy(), np.zeros(7), base + [0.004, -0.003, 0.01],
+        cmd = ctrl.step(RobotState(READY.copy(), np.zeros(N), base + [0.004, -0.003, 0.01],
                                    np.zeros(3), k / RATE))
         assert np.all(cmd.base_twist == 0.0)
     # A base reference 1 m ahead: the twist ramps up at base_max_acceleration at most.
@@ -386,8 +393,20 @@ def test_mobile_parked_reference_commands_zero_twist_and_twist_is_rate_limited()
                                  ahead, np.tile([0.5, 0.0, 0.0], (3, 1))))
     twists = [np.zeros(3)]
     for k in range(20, 80):
-        twists.append(ctrl.step(RobotState(READY.copy(), np.zeros(7), base, np.zeros(3),
+        twists.append(ctrl.step(RobotState(READY.copy(), np.zeros(N), base, np.zeros(3),
                                            k / RATE)).base_twist)
     steps = np.abs(np.diff(twists, axis=0)).max(0)
     assert np.all(steps <= np.array(cfg.base_max_acceleration) / RATE + 1e-9)
     assert twists[-1][0] > 0.2
+
+
+def test_controller_for_another_arm_uses_its_description():
+    iiwa = load_robot('iiwa')
+    ctrl = EnergyController(ControllerConfig(robot='iiwa'))
+    assert ctrl.n_joints == iiwa.n_joints and ctrl.energy.dim == iiwa.n_action
+    np.testing.assert_allclose(ctrl._qd_max, iiwa.qd_max)
+    q = np.asarray(iiwa.ready_q)
+    cmd = ctrl.step(RobotState(q.copy(), np.zeros(iiwa.n_joints), time=0.0))
+    assert cmd.qdd.shape == (iiwa.n_joints,) and np.isfinite(cmd.qdd).all()
+    with pytest.raises(ValueError, match='joint positions'):
+        ctrl.step(RobotState(q[:-1], np.zeros(iiwa.n_joints - 1), time=0.005))

@@ -10,14 +10,18 @@ import numpy as np
 import pytest
 import torch
 
-from hmppi_ros.core.config import (config_path, load_config, PlannerConfig, Q_MAX, Q_MIN,
-                                   READY_Q)
-from hmppi_ros.core.robot import matrix_to_quat, PandaKinematics
+from hmppi_ros.core.config import config_path, load_config, PlannerConfig
+from hmppi_ros.core.description import load_robot
+from hmppi_ros.core.robot import ArmKinematics
+from hmppi_ros.core.rotations import matrix_to_quat
 from hmppi_ros.core.sampling import halton_gaussian, interpolation_matrix, KnotNoise
 from hmppi_ros.core.storm import StormPlanner
 from hmppi_ros.core.types import RobotState
 
-READY = np.array(READY_Q)
+FIXED = load_robot('fixed')
+N = FIXED.n_joints
+READY = np.asarray(FIXED.ready_q)
+Q_MIN, Q_MAX = FIXED.q_min, FIXED.q_max
 
 
 @pytest.fixture(scope='module')
@@ -31,18 +35,18 @@ def planner(fixed_cfg):
 
 
 def ready_state(t=0.0):
-    return RobotState(q=READY.copy(), qd=np.zeros(7), time=t)
+    return RobotState(q=READY.copy(), qd=np.zeros(N), time=t)
 
 
 def seeded_goals(n, seed=0):
     """Reachable goals 0.3-0.5 m from the ready pose: FK of joint configs near it."""
-    kin = PandaKinematics(dtype=torch.float64)
+    kin = ArmKinematics(FIXED, dtype=torch.float64)
     rng = np.random.default_rng(seed)
     p0 = kin.forward(torch.tensor(READY)[None])[0][0].numpy()
     lo, hi = np.array(Q_MIN) + 0.2, np.array(Q_MAX) - 0.2
     goals = []
     while len(goals) < n:
-        q = np.clip(READY + rng.uniform(-0.6, 0.6, 7), lo, hi)
+        q = np.clip(READY + rng.uniform(-0.6, 0.6, N), lo, hi)
         p, r = kin.forward(torch.tensor(q)[None])
         p, r = p[0].numpy(), r[0].numpy()
         if 0.3 <= np.linalg.norm(p - p0) <= 0.5 and p[2] > 0.15:
@@ -71,9 +75,9 @@ def test_halton_noise_is_deterministic_and_gaussian():
 
 
 def test_knot_noise_library_scales_and_banks():
-    lib = KnotNoise(300, 20, 7, 5, seed=0, banks=2, scales=(1.0, 0.1), dtype=torch.float64)
+    lib = KnotNoise(300, 20, N, 5, seed=0, banks=2, scales=(1.0, 0.1), dtype=torch.float64)
     a = lib.next()
-    assert a.shape == (7, 300, 20) and a.is_contiguous()
+    assert a.shape == (N, 300, 20) and a.is_contiguous()
     coarse, fine = float(a[:, :150].std()), float(a[:, 150:].std())
     assert coarse == pytest.approx(1.0, abs=0.1)
     assert fine == pytest.approx(0.1 * coarse, rel=0.2)
@@ -104,13 +108,13 @@ def test_optimize_needs_state_and_state_is_checked(fixed_cfg):
     with pytest.raises(RuntimeError):
         p.optimize()
     with pytest.raises(ValueError):
-        p.set_state(RobotState(q=np.zeros(6), qd=np.zeros(7)))
+        p.set_state(RobotState(q=np.zeros(6), qd=np.zeros(N)))
     with pytest.raises(ValueError):
-        p.set_state(RobotState(q=np.full(7, np.nan), qd=np.zeros(7)))
+        p.set_state(RobotState(q=np.full(N, np.nan), qd=np.zeros(N)))
 
 
 def test_goal_error_at_ready_pose(planner):
-    kin = PandaKinematics(dtype=torch.float64)
+    kin = ArmKinematics(FIXED, dtype=torch.float64)
     p, r = kin.forward(torch.tensor(READY)[None])
     planner.set_goal(p[0].numpy() + [0.03, 0.0, 0.04], matrix_to_quat(r[0].numpy()))
     pos, rot = planner.goal_error(ready_state())
@@ -121,12 +125,12 @@ def test_goal_error_at_ready_pose(planner):
 def test_plan_contract(planner, fixed_cfg):
     planner.reset()
     planner.set_goal([0.5, 0.2, 0.4], [1, 0, 0, 0])
-    state = RobotState(q=READY.copy(), qd=np.full(7, 0.1), time=12.5)
+    state = RobotState(q=READY.copy(), qd=np.full(N, 0.1), time=12.5)
     planner.set_state(state)
     plan = planner.optimize()
     ref = plan.reference
     h = fixed_cfg.horizon
-    assert len(ref) == h + 1 and ref.q.shape == (h + 1, 7) and ref.qdd.shape == (h + 1, 7)
+    assert len(ref) == h + 1 and ref.q.shape == (h + 1, N) and ref.qdd.shape == (h + 1, N)
     assert ref.times[0] == pytest.approx(12.5)
     np.testing.assert_allclose(np.diff(ref.times), planner.dt, atol=1e-9)
     np.testing.assert_allclose(ref.q[0], state.q)
@@ -165,13 +169,13 @@ def test_samples_hold_mean_best_and_zero_sequences(fixed_cfg):
     nz = fixed_cfg.num_zero_samples
     assert float(a[:, 2:2 + nz].abs().max()) == 0.0
     assert float(a[:, 2 + nz:].std()) > 0.0
-    assert float(a[:7].abs().max()) <= fixed_cfg.max_acceleration + 1e-6
+    assert float(a[:N].abs().max()) <= fixed_cfg.max_acceleration + 1e-6
 
 
 def test_shift_follows_elapsed_time_on_nonuniform_grid(fixed_cfg):
     p = StormPlanner(fixed_cfg)
     h = fixed_cfg.horizon
-    p.mean = torch.arange(h, dtype=p.dtype).expand(7, h).clone()
+    p.mean = torch.arange(h, dtype=p.dtype).expand(N, h).clone()
     p._shift(0.1)
     knots = np.concatenate([[0.0], np.cumsum(p.dt)])
     expected = []
@@ -202,7 +206,7 @@ def test_update_cov_adapts_std(fixed_cfg):
     p = StormPlanner(cfg)
     p.set_state(ready_state())
     p.optimize()
-    assert p.std.shape == (7, cfg.horizon)
+    assert p.std.shape == (N, cfg.horizon)
     assert float(p.std.min()) >= cfg.min_std - 1e-7
     assert not torch.allclose(p.std, p.init_std)
 
@@ -211,7 +215,7 @@ def run_closed_loop(planner, goal, t_end=5.0, period=0.1):
     """Plan at ``period``; the plant follows each reference until the next plan."""
     planner.reset()
     planner.set_goal(*goal)
-    q, qd, t = READY.copy(), np.zeros(7), 0.0
+    q, qd, t = READY.copy(), np.zeros(N), 0.0
     hold, reached = None, None
     q_lo, q_hi = np.array(Q_MIN), np.array(Q_MAX)
     while t <= t_end + 1e-9:
@@ -245,7 +249,7 @@ def test_mobile_base_approaches_far_goal_by_base_motion():
     p = StormPlanner(cfg)
     goal = np.array([1.5, 0.5, 0.6])
     p.set_goal(goal, [1.0, 0.0, 0.0, 0.0])
-    q, qd, base, t = READY.copy(), np.zeros(7), np.zeros(3), 0.0
+    q, qd, base, t = READY.copy(), np.zeros(N), np.zeros(3), 0.0
     errors, bases, postures = [], [], []
     while t < 6.0:
         state = RobotState(q=q, qd=qd, base=base, base_vel=np.zeros(3), time=t)
@@ -284,16 +288,65 @@ def test_float64_and_auto_device():
 def test_mobile_base_parks_near_the_goal_and_is_released_when_far():
     cfg = load_config(config_path('mobile'), 'hmppi_planner')
     p = StormPlanner(cfg)
-    kin = PandaKinematics(arm_mount=cfg.arm_mount, dtype=torch.float64)
+    kin = ArmKinematics(load_robot('mobile'), dtype=torch.float64)
     base = np.array([0.2, -0.1, 0.3])
     pos, rot = kin.forward(torch.tensor(READY)[None], torch.tensor(base)[None])
     p.set_goal(pos[0].numpy() + [0.01, 0.0, 0.0], matrix_to_quat(rot[0].numpy()))
-    p.set_state(RobotState(q=READY.copy(), qd=np.zeros(7), base=base, time=0.0))
+    p.set_state(RobotState(q=READY.copy(), qd=np.zeros(N), base=base, time=0.0))
     plan = p.optimize()
     assert plan.info['base_parked']
-    assert float(p.actions[7:].abs().max()) == 0.0
+    assert float(p.actions[N:].abs().max()) == 0.0
     np.testing.assert_allclose(plan.reference.base_vel, 0.0)
     np.testing.assert_allclose(plan.reference.base, np.tile(base, (cfg.horizon + 1, 1)))
     # Pushed 0.1 m away (beyond the release radius) the base may move again.
-    p.set_state(RobotState(q=READY.copy(), qd=np.zeros(7), base=base + [0.1, 0, 0], time=0.1))
+    p.set_state(RobotState(q=READY.copy(), qd=np.zeros(N), base=base + [0.1, 0, 0], time=0.1))
     assert not p.optimize().info['base_parked']
+
+
+def test_rollout_sample_for_the_viewer(fixed_cfg):
+    p = StormPlanner(fixed_cfg)
+    with pytest.raises(RuntimeError):
+        p.rollout_sample(5)
+    p.set_goal([0.5, 0.2, 0.4], [1, 0, 0, 0])
+    p.set_state(ready_state())
+    plan = p.optimize()
+    hand, costs = p.rollout_sample(8)
+    h = fixed_cfg.horizon
+    assert hand.shape == (8, h + 1, 3) and costs.shape == (8,)
+    assert hand.dtype == np.float64 and np.isfinite(hand).all()
+    # Every path starts at the hand of the measured state.
+    start = ArmKinematics(FIXED, dtype=torch.float64).forward(torch.tensor(READY)[None])[0]
+    np.testing.assert_allclose(hand[:, 0], np.tile(start.numpy(), (8, 1)), atol=1e-5)
+    # Sample 0 is the incoming mean: zero after a reset, so from rest the hand stays put, and
+    # its cost is the plan's mean_cost.
+    np.testing.assert_allclose(hand[0], np.tile(start.numpy(), (h + 1, 1)), atol=1e-5)
+    assert costs[0] == pytest.approx(plan.info['mean_cost'], rel=1e-6)
+    assert costs.min() >= plan.info['cost'] - 1e-3
+    # Noise samples move the hand; more than K asks for all of them.
+    assert np.abs(hand[1:, -1] - hand[1:, 0]).max() > 1e-3
+    assert p.rollout_sample(10 ** 6)[0].shape[0] == fixed_cfg.num_samples
+
+
+def test_cost_terms_shares_in_the_plan_info(fixed_cfg):
+    p = StormPlanner(fixed_cfg)
+    p.set_goal([0.5, 0.2, 0.4], [1, 0, 0, 0])        # ~0.3 m from the ready hand
+    p.set_state(ready_state())
+    shares = p.optimize().info['cost_terms']
+    assert list(shares) == [t.name for t in p.terms]
+    assert sum(shares.values()) == pytest.approx(1.0, rel=1e-6)
+    assert all(0.0 <= v <= 1.0 for v in shares.values())
+    # Far from the goal the pose term is most of the cost.
+    assert shares['pose'] > 0.5, shares
+
+
+def test_planner_builds_for_another_arm():
+    # The KUKA iiwa: its own joint limits, ready pose and kinematics, no Panda facts in code.
+    cfg = PlannerConfig(robot='iiwa', num_samples=64)
+    p = StormPlanner(cfg)
+    iiwa = load_robot('iiwa')
+    assert p.n_joints == iiwa.n_joints and p.kinematics.robot.name == 'iiwa'
+    p.set_state(RobotState(q=np.asarray(iiwa.ready_q), qd=np.zeros(iiwa.n_joints), time=0.0))
+    plan = p.optimize()
+    assert plan.reference.q.shape == (cfg.horizon + 1, iiwa.n_joints)
+    assert np.isfinite(plan.reference.q).all()
+    np.testing.assert_allclose(p.terms[0].ctx.robot.q_max, iiwa.q_max)

@@ -14,7 +14,8 @@ states *after* each step, ``x_1 .. x_H``, so ``q[:, h]`` is the position at time
 import numpy as np
 import torch
 
-from .costs import Rollout
+from .costs.base import joint_major_rows, Rollout, state_rows  # noqa: F401 re-export
+from .description import BaseDescription
 
 
 def time_grid(cfg):
@@ -66,6 +67,10 @@ class Integrator:
     returns ``(K, H, .)`` views of joint-major buffers, so callers keep the ``(K, H, .)``
     indexing of :class:`~hmppi_ros.core.costs.Rollout`.
 
+    The action vector is the ``n`` joint accelerations, then, on a mobile base, the
+    ``BaseDescription.dof = 3`` base twist ``vx, vy, w``: ``n`` is the action size minus the
+    base's, so the same integrator serves any arm.
+
     :param dt: ``(H,)`` step lengths (array-like), s
     :param mobile: also integrate the base (eq. 6) from base-velocity actions
     :param dtype: torch dtype
@@ -74,6 +79,7 @@ class Integrator:
 
     def __init__(self, dt, mobile=False, dtype=torch.float32, device='cpu'):
         self.dtype = dtype
+        self.n_base = BaseDescription.dof if mobile else 0
         self.device = torch.device(device)
         # Build in float64 so the products are exact to the working dtype.
         dt64 = torch.as_tensor(np.asarray(dt, dtype=float), dtype=torch.float64)
@@ -90,13 +96,14 @@ class Integrator:
     def arm(self, q0, qd0, qdd):
         """Roll out the arm from one state under ``K`` acceleration sequences (eq. 4-5).
 
-        :param q0: ``(7,)`` joint positions, rad
-        :param qd0: ``(7,)`` joint velocities, rad/s
-        :param qdd: ``(7, K, H)`` joint accelerations, rad/s^2, joint-major
-        :returns: ``(q, qd)``, each ``(7, K, H)`` contiguous
+        :param q0: ``(n,)`` joint positions, rad
+        :param qd0: ``(n,)`` joint velocities, rad/s
+        :param qdd: ``(n, K, H)`` joint accelerations, rad/s^2, joint-major
+        :returns: ``(q, qd)``, each ``(n, K, H)`` contiguous
         """
-        qd = torch.matmul(qdd, self.vel_t).add_(qd0[:, None, None])
-        q = torch.matmul(qdd, self.pos_t).add_((q0[:, None] + qd0[:, None] * self.t)[:, None])
+        qd0 = qd0.view(-1, 1, 1)
+        qd = torch.matmul(qdd, self.vel_t).add_(qd0)
+        q = torch.matmul(qdd, self.pos_t).add_(q0.view(-1, 1, 1) + qd0 * self.t)
         return q, qd
 
     def base(self, base0, twist):
@@ -123,10 +130,10 @@ class Integrator:
     def rollout(self, q0, qd0, actions, base0=None):
         """Roll out ``K`` action sequences from one state.
 
-        :param q0: ``(7,)`` joint positions, rad
-        :param qd0: ``(7,)`` joint velocities, rad/s
-        :param actions: ``(K, H, 7)`` accelerations, or ``(K, H, 10)`` accelerations then base
-            twists ``vx, vy, w`` (base frame) when mobile; a ``(K, H, A)`` view of a
+        :param q0: ``(n,)`` joint positions, rad
+        :param qd0: ``(n,)`` joint velocities, rad/s
+        :param actions: ``(K, H, n)`` accelerations, or ``(K, H, n + 3)`` accelerations then
+            base twists ``vx, vy, w`` (base frame) when mobile; a ``(K, H, A)`` view of a
             joint-major ``(A, K, H)`` buffer avoids a copy
         :param base0: ``(3,)`` base pose (mobile only)
         :returns: :class:`~hmppi_ros.core.costs.Rollout` (``(K, H, .)`` views of joint-major
@@ -135,10 +142,27 @@ class Integrator:
         a = actions.permute(2, 0, 1)
         if not a.is_contiguous():
             a = a.contiguous()
-        q, qd = self.arm(q0, qd0, a[:7])
-        out = Rollout(q=q.permute(1, 2, 0), qd=qd.permute(1, 2, 0),
-                      qdd=a[:7].permute(1, 2, 0), dt=self.dt)
+        return self.rollout_joint_major(q0, qd0, a, base0)
+
+    def rollout_joint_major(self, q0, qd0, a, base0=None):
+        """:meth:`rollout` of a joint-major ``(A, K, H)`` contiguous action buffer.
+
+        The returned :class:`~hmppi_ros.core.costs.Rollout` also keeps the joint-major
+        positions and velocities (``q_jm``, ``qd_jm``, ``(n, K, H)``) for terms that want
+        ``(K*H, n)`` rows without a layout change.
+
+        :param q0: ``(n,)`` joint positions, rad
+        :param qd0: ``(n,)`` joint velocities, rad/s
+        :param a: ``(A, K, H)`` contiguous actions
+        :param base0: ``(3,)`` base pose (mobile only)
+        :returns: :class:`~hmppi_ros.core.costs.Rollout`
+        """
+        n = a.shape[0] - self.n_base
+        qdd = a[:n]
+        q, qd = self.arm(q0, qd0, qdd)
+        out = Rollout(q=q.permute(1, 2, 0), qd=qd.permute(1, 2, 0), qdd=qdd.permute(1, 2, 0),
+                      dt=self.dt, q_jm=q, qd_jm=qd)
         if self.mobile:
-            out.base = self.base(base0, a[7:10]).permute(1, 2, 0)
-            out.base_vel = a[7:10].permute(1, 2, 0)
+            out.base = self.base(base0, a[n:]).permute(1, 2, 0)
+            out.base_vel = a[n:].permute(1, 2, 0)
         return out

@@ -1,271 +1,31 @@
 """Energy-MPPI: the low-level tracking controller of the hierarchy (report section III.C).
 
-The reference trajectory from the planner becomes a polyline ``{x_i}, i = 0..T`` in joint space
-(plus ``x, y, yaw`` of the base when mobile). Its potential field is the MPPI cost (eq. 28-31):
-
-- ``c_p``: distance of a sample state ``x_s`` to the nearest segment, with the standard
-  point-to-segment projection ``t = clip(<x_s - x_i, d_i> / ||d_i||, 0, ||d_i||)`` (DESIGN §5;
-  the report's text is garbled there). Ours: ``c_p = sqrt(d^2 + eps^2) - eps`` with
-  ``eps = path_smoothing``, quadratic within ``eps`` of the path. The plain cone (``eps = 0``)
-  costs every sample that leaves the path first order in all directions but one, so a robot
-  standing on the path start never finds a cheaper sample than its mean and does not move
-  (measured on the mobile base); it also chatters across the path.
-- ``c_q``: the progress value ``phi`` interpolated on that segment (eq. 30-31). ``phi_i`` is the
-  arc length still to go from knot ``i`` to the last knot: it *decreases* along the path, is 0
-  at the end, and its slope along the path is 1 whatever the knot spacing (the planner's knots
-  sit on a non-uniform time grid).
-- ``c_v = ||xd - xd_ref||^2`` with ``xd_ref`` interpolated on the same segment (optional): it
-  damps the approach (with a 2-step horizon MPPI cannot see that it must brake) and carries the
-  planner's timing.
-
-``c = weight * (path_weight * c_p + progress_weight * c_q + velocity_weight * c_v)``. The cost
-does not depend on time: after a push the nearest point of the path, not a point that ran on in
-time, pulls the arm back.
+The reference trajectory from the planner becomes a polyline in joint space (plus ``x, y, yaw``
+of the base when mobile); its potential field (eq. 28-31) is the cost term ``energy``,
+:class:`~hmppi_ros.core.costs.energy.EnergyCost` (re-exported here).
 
 The controller samples ``K`` joint-acceleration sequences (and base twists when mobile) of ``H``
-steps around a warm-started mean, rolls them out with semi-implicit Euler from the measured
-state and takes the softmax-weighted mean (temperature ``lambda``). The desired state of eq. 1's
-PD part is integrated from the previous desired state and blended towards the measurement
-(see :class:`EnergyController`).
+steps around a warm-started mean and runs them through the shared MPPI core
+(:class:`~hmppi_ros.core.mppi.MPPI`: bounds, the one integrator, the cost sum, softmax with
+temperature ``lambda``, the mean blend, the time shift and the non-finite guard). What is the
+controller's own stays here: Gaussian noise, the desired state of eq. 1's PD part (integrated
+from the previous desired state and blended towards the measurement), the yaw branch of the
+mobile base and the smoothing of the base command (see :class:`EnergyController`).
 """
 
-import math
 import time
 
 import numpy as np
 import torch
 
-from .config import QD_MAX
-from .costs import COST_TERMS, CostContext, CostTerm, build_costs, register_cost, Rollout
+from .config import robot_of
+from .costs import EnergyCost  # noqa: F401 re-export (the term lives in costs.energy)
+from .mppi import MPPI
+from .rotations import quat_to_matrix, wrap_angle  # noqa: F401 wrap_angle re-export
 from .types import ControlCommand, Reference
 
-_EPS_LENGTH = 1e-9
 
-
-def _dtype(name):
-    return torch.float64 if name == 'float64' else torch.float32
-
-
-def _device(name):
-    if name == 'auto':
-        return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
-    return torch.device(name)
-
-
-def wrap_angle(a):
-    """Wrap angles to ``[-pi, pi)``.
-
-    :param a: float or numpy array, rad
-    """
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@register_cost('energy')
-class EnergyCost(CostTerm):
-    """Potential-field cost around a reference polyline, eq. 28-31 (DESIGN §5).
-
-    ``c = weight * (path_weight * c_p + progress_weight * c_q + velocity_weight * c_v)`` per
-    rollout step. Segment data (unit directions, lengths, ``phi``) are precomputed in
-    :meth:`set_reference`; a call costs one ``addmm`` over all ``(K*H, S)`` sample/segment
-    pairs to find the nearest segment and its clamped projection, then the residual on that
-    segment only (no Python loop over samples or segments).
-
-    :param cfg: :class:`~hmppi_ros.core.config.EnergyCostConfig`
-    :param ctx: :class:`~hmppi_ros.core.costs.CostContext`
-    """
-
-    def __init__(self, cfg, ctx):
-        super().__init__(cfg, ctx)
-        self.dim = 10 if ctx.mobile else 7
-        self.w_path = self.weight * float(cfg.path_weight)
-        self.w_progress = self.weight * float(cfg.progress_weight)
-        self.w_velocity = self.weight * float(cfg.velocity_weight)
-        self.eps = float(cfg.path_smoothing)
-        self.knots = None
-
-    # ----------------------------------------------------------------------------------------
-    def set_reference(self, knots, velocities=None):
-        """Precompute the segment tables of a new reference polyline.
-
-        A single knot becomes one zero-length segment (hold); zero-length segments elsewhere
-        count as points (projection 0, progress of their first knot).
-
-        :param knots: ``(N, D)`` array-like, ``x_i`` of eq. 28 (joints, then base x, y, yaw)
-        :param velocities: ``(N, D)`` reference velocities for the matching term, or None
-        :raises ValueError: wrong shape or non-finite values
-        """
-        x = np.asarray(knots, dtype=np.float64)
-        if x.ndim != 2 or x.shape[1] != self.dim or len(x) == 0:
-            raise ValueError(f'reference knots must be (N, {self.dim}), got {x.shape}')
-        v = np.zeros_like(x) if velocities is None else np.asarray(velocities, np.float64)
-        if v.shape != x.shape:
-            raise ValueError(f'reference velocities must be {x.shape}, got {v.shape}')
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            raise ValueError('reference contains non-finite values')
-        if len(x) == 1:
-            x = np.concatenate([x, x])
-            v = np.concatenate([v, v])
-        d = x[1:] - x[:-1]                                   # d_i, eq. 28
-        length = np.sqrt((d * d).sum(-1))                    # ||x_{i+1} - x_i||, eq. 29
-        ok = length > _EPS_LENGTH
-        inv = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
-        u = d * inv[:, None]
-        length = np.where(ok, length, 0.0)
-        arc = np.concatenate([[0.0], np.cumsum(length)])
-        phi = arc[-1] - arc                                  # phi_i, decreasing along the path
-        centre = x[0]                                        # float32: keep coordinates small
-        e = x[:-1] - centre
-        dim = self.dim
-        # One table row per segment, gathered once per sample after the nearest-segment search:
-        # [x_i - centre | u_i | 1/||d_i|| | w_q phi_i - w_p eps | w_q (phi_{i+1} - phi_i) | v_i |
-        #  v_{i+1} - v_i]. The constant -w_p eps of the smoothed c_p rides along with phi.
-        table = np.concatenate([
-            e, u, inv[:, None],
-            self.w_progress * phi[:-1, None] - self.w_path * self.eps,
-            self.w_progress * (phi[1:] - phi[:-1])[:, None], v[:-1], v[1:] - v[:-1]], axis=1)
-        self.knots = x
-        self.phi = phi
-        self.n_segments = len(length)
-        self._centre = self.tensor(centre)
-        # delta @ proj + bias = [||e_i||^2 - 2 <delta, e_i> | <delta - e_i, u_i>], one addmm.
-        self._proj = self.tensor(np.concatenate([-2.0 * e, u], axis=0).T.copy())  # (D, 2S)
-        self._bias = self.tensor(np.concatenate([(e * e).sum(-1), -(e * u).sum(-1)])[None])
-        self._zero = self.tensor([0.0])
-        self._len = self.tensor(length)
-        self._phi = self.tensor(phi)
-        self._table = self.tensor(table)
-        o = 2 * dim
-        self._cols = dict(e=slice(0, dim), u=slice(dim, o), inv=o, phi=o + 1, dphi=o + 2,
-                          v=slice(o + 3, o + 3 + dim), dv=slice(o + 3 + dim, o + 3 + 2 * dim))
-
-    # ----------------------------------------------------------------------------------------
-    def _project(self, x):
-        """Nearest segment, clamped projection and residual for each row (eq. 28-30).
-
-        Squared distances to all ``S`` segments come from one ``addmm`` on the centred state;
-        ``||x_s - x_0||^2`` is the same for every segment and left out of the comparison. The
-        clamped projection ``t`` of the winning segment is reused; only the residual is
-        recomputed on that segment, so ``c_p`` keeps full precision near the path.
-
-        :param x: ``(M, D)`` states
-        :returns: ``(segment (M,), gathered table rows (M, F), t (M, 1), residual (M, D))``
-        """
-        cols = self._cols
-        s = self.n_segments
-        delta = x - self._centre
-        p = torch.addmm(self._bias, delta, self._proj)        # (M, 2S)
-        a = p[:, s:]                                          # <x_s - x_i, u_i>
-        t = torch.clamp(a, self._zero, self._len)             # eq. 29, all segments
-        if s == 1:
-            seg = torch.zeros(x.shape[0], dtype=torch.long, device=x.device)
-            t_sel = t
-        else:
-            score = torch.addcmul(p[:, :s], t, torch.add(t, a, alpha=-2.0))
-            seg = score.min(-1)[1]     # 2x faster than argmin on a short last dim
-            t_sel = t.gather(1, seg[:, None])
-        g = self._table.index_select(0, seg)
-        r = torch.addcmul(delta - g[:, cols['e']], t_sel, g[:, cols['u']], value=-1.0)
-        return seg, g, t_sel, r
-
-    def terms(self, x, xd=None):
-        """Evaluate the unweighted parts of the energy for a batch of states (diagnostics).
-
-        :param x: ``(M, D)`` tensor, sample states ``x_s``
-        :param xd: ``(M, D)`` tensor of velocities, or None to skip ``c_v``
-        :returns: dict with ``c_p`` (distance), ``c_q`` (interpolated ``phi``), ``c_v``,
-            ``segment`` (``i_min``), ``tau`` (``tau_p`` of eq. 30), ``nearest`` (the closest
-            point on the polyline), each over ``M``
-        """
-        if self.knots is None:
-            raise RuntimeError('EnergyCost: set_reference() first')
-        cols = self._cols
-        seg, g, t, r = self._project(x)
-        tau = (t * g[:, cols['inv'], None])[:, 0]                                   # eq. 30
-        out = {
-            'c_p': (r * r).sum(-1).sqrt(),
-            'c_q': self._phi[seg] + tau * (self._phi[seg + 1] - self._phi[seg]),     # eq. 31
-            'segment': seg, 'tau': tau, 'nearest': x - r,
-        }
-        if xd is not None:
-            dv = xd - torch.addcmul(g[:, cols['v']], tau[:, None], g[:, cols['dv']])
-            out['c_v'] = (dv * dv).sum(-1)
-        return out
-
-    def cost_flat(self, x, xd):
-        """Weighted energy of flat batches, the hot path.
-
-        :param x: ``(M, D)`` states
-        :param xd: ``(M, D)`` velocities (ignored when ``velocity_weight`` is 0)
-        :returns: ``(M,)`` costs
-        """
-        if self.knots is None:
-            raise RuntimeError('EnergyCost: set_reference() first')
-        cols = self._cols
-        _, g, t, r = self._project(x)
-        tau = t[:, 0] * g[:, cols['inv']]                                            # eq. 30
-        d2 = (r * r).sum(-1)
-        # w_p c_p with c_p = sqrt(d^2 + eps^2) - eps (eps = 0: the plain distance); the -w_p eps
-        # is folded into the table's phi column, so eq. 31 and the constant come in one addcmul.
-        c_p = d2.add_(self.eps * self.eps).sqrt_() if self.eps > 0 else d2.sqrt_()
-        cost = torch.addcmul(g[:, cols['phi']], tau, g[:, cols['dphi']]).add_(c_p,
-                                                                             alpha=self.w_path)
-        if self.w_velocity > 0:
-            dv = xd - torch.addcmul(g[:, cols['v']], tau[:, None], g[:, cols['dv']])
-            cost = cost.add_((dv * dv).sum(-1), alpha=self.w_velocity)
-        return cost
-
-    def __call__(self, rollout):
-        """Return weighted per-step costs ``(K, H)``.
-
-        :param rollout: :class:`~hmppi_ros.core.costs.Rollout`; on a mobile robot the base
-            yaw must be unwrapped consistently with the reference
-        """
-        k, h = rollout.shape
-        if self.dim == 10:
-            x = torch.cat([rollout.q, rollout.base], -1)
-            xd = torch.cat([rollout.qd, rollout.base_vel], -1)
-        else:
-            x, xd = rollout.q, rollout.qd
-        return self.cost_flat(x.reshape(k * h, self.dim), xd.reshape(k * h, self.dim)).view(k, h)
-
-
-@register_cost('task_pose')
-class TaskPoseCost(CostTerm):
-    """The planner's pose cost (eq. 20/21) at a small weight in the controller (DESIGN §5).
-
-    It delegates to the term registered as ``pose`` (written with the planner); building it
-    fails with a clear message while none is registered.
-
-    :param cfg: :class:`~hmppi_ros.core.config.TaskPoseCostConfig`
-    :param ctx: :class:`~hmppi_ros.core.costs.CostContext`
-    """
-
-    needs_ee = True
-
-    def __init__(self, cfg, ctx):
-        super().__init__(cfg, ctx)
-        if 'pose' not in COST_TERMS:
-            raise ValueError('task_pose needs the planner cost term "pose", which is not '
-                             'registered; drop task_pose from the controller costs')
-        self.inner = COST_TERMS['pose'](cfg, ctx)
-
-    def set_goal(self, position, rotation):
-        """Forward the goal to the pose term.
-
-        :param position: ``(3,)`` tensor, m, world
-        :param rotation: ``(3, 3)`` tensor, world
-        """
-        self.inner.set_goal(position, rotation)
-
-    def __call__(self, rollout):
-        """Return weighted per-step costs ``(K, H)``.
-
-        :param rollout: :class:`~hmppi_ros.core.costs.Rollout` with ``ee`` set
-        """
-        return self.inner(rollout)
-
-
-class EnergyController:
+class EnergyController(MPPI):
     """Energy-MPPI tracking controller (report section III.C) with the eq. 1 desired state.
 
     Each :meth:`step` samples ``K`` action sequences of ``H`` steps,
@@ -295,50 +55,42 @@ class EnergyController:
     """
 
     def __init__(self, cfg):
-        self.cfg = cfg
-        self.dtype = _dtype(cfg.dtype)
-        self.device = _device(cfg.device)
-        self.mobile = cfg.robot == 'mobile'
+        robot = robot_of(cfg)
+        n, mobile = robot.n_joints, robot.mobile
         self.K = int(cfg.num_samples)
         self.H = int(cfg.horizon)
-        self.dt = float(cfg.dt)
+        std = list(cfg.noise_std) + (list(cfg.base_noise_std) if mobile else [])
+        if len(std) != robot.n_action:
+            raise ValueError(f'noise_std needs {n} values (robot "{robot.name}"), '
+                             f'got {len(cfg.noise_std)}')
+        bounds = [float(cfg.max_acceleration)] * n + (
+            [float(v) for v in cfg.base_max_velocity] if mobile else [])
+        super().__init__(cfg, robot, np.full(self.H, float(cfg.dt)), bounds,
+                         shift='interpolate')
+        self.nu = self.n_act
         self.period = 1.0 / float(cfg.rate)
-        self.nu = 10 if self.mobile else 7
-        opts = dict(dtype=self.dtype, device=self.device)
-        ctx_args = dict(mobile=self.mobile, dtype=self.dtype, device=self.device,
-                        dt=torch.full((self.H,), self.dt, **opts))
-        if 'arm_mount' in getattr(CostContext, '__dataclass_fields__', {}):
-            ctx_args['arm_mount'] = tuple(cfg.arm_mount)
-        ctx = CostContext(**ctx_args)
-        self.terms = build_costs(cfg.costs, cfg, ctx)
         self.energy = next((t for t in self.terms if isinstance(t, EnergyCost)), None)
-        self.kin = None
-        if any(t.needs_ee for t in self.terms):
-            from .robot import PandaKinematics
-            self.kin = PandaKinematics(arm_mount=cfg.arm_mount, **opts)
-        std = list(cfg.noise_std) + (list(cfg.base_noise_std) if self.mobile else [])
-        u_max = [cfg.max_acceleration] * 7 + (list(cfg.base_max_velocity) if self.mobile else [])
-        self.std = torch.tensor(std, **opts)
-        self.u_max = torch.tensor(u_max, **opts)
-        self.u_min = -self.u_max
-        self._dt_grid = torch.full((self.H,), self.dt, **opts)
-        self._noise = torch.empty(self.K, self.H, self.nu, **opts)
+        # Sampling std (A, 1, 1) of the joint-major buffer; the noise is drawn sample-major
+        # (K, H, A), the order of the seeded generator's stream.
+        self.noise_std = torch.as_tensor(std, **self._opts)[:, None, None]
+        self._noise = torch.empty(self.K, self.H, self.nu, **self._opts)
+        self._noise_jm = self._noise.permute(2, 0, 1)
         self._gen = torch.Generator(device=self.device)
-        self._shift_cache = {}
-        self._qd_max = np.asarray(QD_MAX)
+        self._qd_max = np.asarray(robot.qd_max, dtype=np.float64)
         self._base_acc = np.asarray(getattr(cfg, 'base_max_acceleration', [np.inf] * 3), float)
+        self._yaw_index = n + 2            # yaw of the base in the reference knots
         self.reset()
 
     # ----------------------------------------------------------------------------------------
     def reset(self):
         """Forget the mean, the desired state and the reference; reseed the noise."""
         self._gen.manual_seed(int(self.cfg.seed))
-        self.mean = torch.zeros(self.H, self.nu, dtype=self.dtype, device=self.device)
+        self.reset_warm_start()
         self.reference = None
         self._last_time = None
         self._q_des = None
         self._qd_des = None
-        self._qdd_prev = np.zeros(7)
+        self._qdd_prev = np.zeros(self.n_joints)
         self._yaw = None
         self._twist = np.zeros(3)
         self._base_static = True
@@ -349,10 +101,11 @@ class EnergyController:
         :param ref: :class:`~hmppi_ros.core.types.Reference`
         :raises ValueError: mobile robot without base knots, bad shapes, non-finite values
         """
+        n = self.n_joints
         q = np.asarray(ref.q, dtype=np.float64)
         qd = np.asarray(ref.qd, dtype=np.float64)
-        if q.ndim != 2 or q.shape[1] != 7 or len(q) == 0 or qd.shape != q.shape:
-            raise ValueError(f'reference q and qd must be (N, 7), got {q.shape}, {qd.shape}')
+        if q.ndim != 2 or q.shape[1] != n or len(q) == 0 or qd.shape != q.shape:
+            raise ValueError(f'reference q and qd must be (N, {n}), got {q.shape}, {qd.shape}')
         if self.mobile:
             if ref.base is None:
                 raise ValueError('mobile controller needs a reference with base knots')
@@ -380,37 +133,16 @@ class EnergyController:
         :param position: ``(3,)`` world position, m
         :param quaternion_xyzw: ``(4,)`` orientation
         """
-        from .robot import quat_to_matrix
-        p = torch.as_tensor(np.asarray(position, float), dtype=self.dtype, device=self.device)
-        r = torch.as_tensor(quat_to_matrix(quaternion_xyzw), dtype=self.dtype,
-                            device=self.device)
-        for t in self.terms:
-            t.set_goal(p, r)
+        p = torch.as_tensor(np.asarray(position, float), **self._opts)
+        r = torch.as_tensor(quat_to_matrix(quaternion_xyzw), **self._opts)
+        self.costs.set_goal(p, r)
 
     # ----------------------------------------------------------------------------------------
-    def _shift_matrix(self, elapsed):
-        """``(H, H)`` matrix moving the mean ``elapsed`` seconds on (linear interpolation)."""
-        key = round(elapsed / self.dt, 4)
-        a = self._shift_cache.get(key)
-        if a is None:
-            a = np.zeros((self.H, self.H))
-            for h in range(self.H):
-                p = min(h + key, self.H - 1.0)
-                i = int(math.floor(p))
-                f = p - i
-                a[h, i] += 1.0 - f
-                if f > 0:
-                    a[h, i + 1] += f
-            a = torch.as_tensor(a, dtype=self.dtype, device=self.device)
-            if len(self._shift_cache) < 64:
-                self._shift_cache[key] = a
-        return a
-
     def _elapsed(self, t):
         """Time since the previous step; the nominal period on the first call."""
         if self._last_time is None:
             return self.period
-        return min(max(t - self._last_time, 0.0), self.H * self.dt)
+        return min(max(t - self._last_time, 0.0), self.H * float(self.cfg.dt))
 
     def _measured_yaw(self, yaw):
         """Continue the measured yaw on one 2*pi branch across steps.
@@ -420,43 +152,13 @@ class EnergyController:
         """
         if self._yaw is None:
             if self.energy is not None and self.energy.knots is not None:
-                ref = float(self.energy.knots[0, 9])
+                ref = float(self.energy.knots[0, self._yaw_index])
                 self._yaw = ref + float(wrap_angle(yaw - ref))
             else:
                 self._yaw = float(yaw)
         else:
             self._yaw += float(wrap_angle(yaw - self._yaw))
         return self._yaw
-
-    def rollout(self, q0, qd0, actions, base0=None):
-        """Integrate action samples with semi-implicit Euler (the plant model of the rollouts).
-
-        :param q0: ``(7,)`` tensor, rad
-        :param qd0: ``(7,)`` tensor, rad/s
-        :param actions: ``(K, H, nu)`` tensor: ``qdd`` then base twist ``vx, vy, w``
-        :param base0: ``(3,)`` tensor, base pose (mobile only)
-        :returns: :class:`~hmppi_ros.core.costs.Rollout`
-        """
-        dt = self.dt
-        qdd = actions[..., :7]
-        qd = torch.add(qd0, torch.cumsum(qdd, 1), alpha=dt)
-        q = torch.add(q0, torch.cumsum(qd, 1), alpha=dt)
-        base = twist = None
-        if self.mobile:
-            twist = actions[..., 7:]
-            yaw_end = torch.add(base0[2], torch.cumsum(twist[..., 2], 1), alpha=dt)
-            yaw = yaw_end - dt * twist[..., 2]     # heading during each step
-            c, s = torch.cos(yaw), torch.sin(yaw)
-            vx, vy = twist[..., 0], twist[..., 1]
-            x = torch.add(base0[0], torch.cumsum(vx * c - vy * s, 1), alpha=dt)
-            y = torch.add(base0[1], torch.cumsum(vx * s + vy * c, 1), alpha=dt)
-            base = torch.stack([x, y, yaw_end], -1)
-        ee = None
-        if self.kin is not None:
-            k, h = q.shape[:2]
-            ee = self.kin.forward_world(q.reshape(k * h, 7),
-                                        None if base is None else base.reshape(k * h, 3))
-        return Rollout(q, qd, qdd, self._dt_grid, base, twist, ee)
 
     @torch.inference_mode()
     def step(self, state):
@@ -467,12 +169,18 @@ class EnergyController:
 
         :param state: :class:`~hmppi_ros.core.types.RobotState`
         :returns: :class:`~hmppi_ros.core.types.ControlCommand`; ``info`` holds ``cost``
-            (lowest sample cost), ``ess`` (effective sample size ``1 / sum w^2``) and
-            ``compute_ms``
+            (lowest sample cost), ``ess`` (effective sample size ``1 / sum w^2``),
+            ``compute_ms`` and the core's guard counts ``nonfinite_samples`` and
+            ``nonfinite_resets``
+        :raises ValueError: a state of the wrong size or with non-finite values, or a mobile
+            state without the base pose
         """
         t_start = time.perf_counter()
+        n = self.n_joints
         q_meas = np.asarray(state.q, dtype=np.float64)
         qd_meas = np.asarray(state.qd, dtype=np.float64)
+        if q_meas.shape != (n,) or qd_meas.shape != (n,):
+            raise ValueError(f'state needs {n} joint positions and velocities')
         if self._last_time is not None:
             if state.time < self._last_time:
                 self.reset()    # the clock went back: a sim reset; hold until a new reference
@@ -485,47 +193,38 @@ class EnergyController:
                 raise ValueError('mobile controller needs state.base')
             yaw = self._measured_yaw(state.base[2])
             base_meas = np.array([state.base[0], state.base[1], yaw], dtype=np.float64)
+        x = np.concatenate([q_meas, qd_meas, base_meas] if self.mobile else [q_meas, qd_meas])
+        if not np.isfinite(x).all():
+            raise ValueError('state is not finite')
         if self.reference is None:
-            n = np.zeros((1, 7))
+            z = np.zeros((1, n))
             self.set_reference(Reference(
-                np.array([state.time]), q_meas[None], n, n,
+                np.array([state.time]), q_meas[None], z, z,
                 base_meas[None] if self.mobile else None,
                 np.zeros((1, 3)) if self.mobile else None))
         elapsed = self._elapsed(state.time)
-        opts = dict(dtype=self.dtype, device=self.device)
-        if self._last_time is not None and elapsed > 0:
-            self.mean = self._shift_matrix(elapsed) @ self.mean
+        if self._last_time is not None:
+            self.shift(elapsed)
 
         # One host-to-tensor conversion for the whole measured state.
-        x0 = torch.as_tensor(np.concatenate([q_meas, qd_meas, base_meas] if self.mobile
-                                            else [q_meas, qd_meas]), **opts)
-        q0, qd0 = x0[:7], x0[7:14]
-        base0 = x0[14:] if self.mobile else None
-        noise = self._noise
-        noise.normal_(generator=self._gen)
-        noise[0].zero_()                       # always evaluate the current mean
-        actions = torch.addcmul(self.mean, noise, self.std)
-        actions = torch.maximum(torch.minimum(actions, self.u_max), self.u_min)
-        rollout = self.rollout(q0, qd0, actions, base0)
-        cost = None
-        for term in self.terms:
-            c = term(rollout)
-            cost = c if cost is None else cost + c
-        total = cost.sum(-1) if cost is not None else q0.new_zeros(self.K)
-        w = torch.softmax(total * (-1.0 / float(self.cfg.temperature)), 0)
-        alpha = float(self.cfg.step_size_mean)
-        blended = (w @ actions.reshape(self.K, -1)).view(self.H, self.nu)
-        self.mean = torch.lerp(self.mean, blended, alpha)   # (1 - alpha_mu) mu + alpha_mu sum w u
-        u0 = self.mean[0].cpu().numpy().astype(np.float64)
-        ess = 1.0 / float(torch.dot(w, w))
-        min_cost = float(total.min())
+        x0 = torch.as_tensor(x, **self._opts)
+        q0, qd0 = x0[:n], x0[n:2 * n]
+        base0 = x0[2 * n:] if self.mobile else None
+        # Gaussian samples around the mean, joint-major; sample 0 is the mean itself.
+        self._noise.normal_(generator=self._gen)
+        self._noise[0].zero_()
+        actions = torch.addcmul(self.mean[:, None], self._noise_jm, self.noise_std,
+                                out=self.actions)
+        costs, _ = self.evaluate(self.clamp_(actions), q0, qd0, base0)
+        up = self.update(actions, costs)
+        u0 = self.mean[:, 0].cpu().numpy().astype(np.float64)
 
-        qdd = u0[:7].copy()
+        qdd = u0[:n].copy()
         q_des, qd_des = self._desired(q_meas, qd_meas, elapsed)
         self._qdd_prev = qdd
         self._last_time = float(state.time)
-        base_twist = self._base_command(u0[7:], elapsed) if self.mobile else np.zeros(3)
-        info = {'cost': min_cost, 'ess': ess,
+        base_twist = self._base_command(u0[n:], elapsed) if self.mobile else np.zeros(3)
+        info = {'cost': up.min_cost, 'ess': up.ess, **self.guard_info(up),
                 'compute_ms': (time.perf_counter() - t_start) * 1e3}
         return ControlCommand(qdd, q_des, qd_des, base_twist, info)
 
@@ -549,9 +248,10 @@ class EnergyController:
         step = self._base_acc * elapsed
         out = self._twist + np.clip(target - self._twist, -step, step)
         self._twist = out
+        n = self.n_joints
         if self._base_static:
-            self.mean[:, 7:] = 0.0
-        self.mean[0, 7:] = torch.as_tensor(out, dtype=self.dtype, device=self.device)
+            self.mean[n:] = 0.0
+        self.mean[n:, 0] = torch.as_tensor(out, **self._opts)
         return out.copy()
 
     def _desired(self, q, qd, elapsed):
@@ -580,7 +280,7 @@ class EnergyController:
     def distance_to_reference(self, q, base=None):
         """Offset of a state from its nearest point on the reference polyline (diagnostics).
 
-        :param q: ``(7,)`` joint positions, rad
+        :param q: ``(n,)`` joint positions, rad
         :param base: ``(3,)`` base pose ``x, y, yaw`` (mobile only)
         :returns: ``(D,)`` numpy array ``x - nearest``; its max-abs is the tracking error
         """
@@ -591,5 +291,5 @@ class EnergyController:
                 yaw = self._yaw + float(wrap_angle(yaw - self._yaw))
             x = np.concatenate([x, [base[0], base[1], yaw]])
         with torch.inference_mode():
-            xt = torch.as_tensor(x[None], dtype=self.dtype, device=self.device)
+            xt = torch.as_tensor(x[None], **self._opts)
             return (xt - self.energy.terms(xt)['nearest'])[0].cpu().numpy().astype(np.float64)

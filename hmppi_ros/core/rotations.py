@@ -42,7 +42,7 @@ def quat_to_matrix(q):
 
 
 def matrix_to_quat(r):
-    """Unit quaternion ``x, y, z, w`` of a rotation matrix, with ``w >= 0``.
+    """Return the unit quaternion ``x, y, z, w`` of a rotation matrix, with ``w >= 0``.
 
     :param r: ``(3, 3)`` or ``(N, 3, 3)`` rotation matrix (orthonormalised by scipy)
     :returns: ``(4,)`` or ``(N, 4)`` numpy array

@@ -1,7 +1,7 @@
 """STORM-style MPPI planner, the slow level of the hierarchy (report eq. 18-27).
 
 One :meth:`StormPlanner.optimize` call is one MPPI iteration, as STORM runs it
-(``n_iters: 1``, hot-started):
+(``n_iters: 1``, hot-started), on the shared core (:class:`~hmppi_ros.core.mppi.MPPI`):
 
 1. shift the mean (and the previous best) by the time elapsed since the last call;
 2. build ``K`` action sequences over ``H`` steps: the current mean, the shifted previous best,
@@ -13,9 +13,12 @@ One :meth:`StormPlanner.optimize` call is one MPPI iteration, as STORM runs it
 4. score them with the configured cost terms (eq. 20-24 and STORM's limit/stop terms),
    discounted by ``gamma^h`` (eq. 19);
 5. weight them with ``w_i = softmax(-S_i / beta)`` (eq. 27) and blend the mean (eq. 25) and,
-   when ``update_cov``, the per-step diagonal covariance (eq. 26).
+   when ``update_cov``, the per-step diagonal covariance (eq. 26); non-finite costs are
+   guarded in the core.
 
-The result is the mean's rollout as a time-stamped reference from the current state (for the
+Steps 1, 3, 4 and 5 are the core's; this module keeps what is the planner's own: the Halton
+knot noise and the sample layout of step 2, the previous best, parking, and the outputs. The
+result is the mean's rollout as a time-stamped reference from the current state (for the
 tracking controller) and its first planner period as a command (for the single-level baseline).
 
 Ours, beyond STORM (each measured in closed loop, see the tests): the noise library comes in
@@ -28,39 +31,17 @@ mobile base, so the state is ``[theta, theta_dot, x, y, yaw]`` (eq. 2-3).
 """
 
 from dataclasses import dataclass, field
-import math
 import time
 
 import numpy as np
 import torch
 
-from .costs import build_costs, CostContext, total_cost
-from .dynamics import Integrator, time_grid
-from .robot import PandaKinematics, quat_to_matrix
+from .config import robot_of
+from .dynamics import time_grid
+from .mppi import MPPI, TimeShift
+from .rotations import quat_to_matrix, rotation_angle
 from .sampling import KnotNoise
 from .types import ControlCommand, Reference
-
-
-def resolve_device(name):
-    """Map the config's ``cpu | cuda | auto`` to a torch device.
-
-    :param name: device name
-    """
-    if name == 'auto':
-        return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
-    return torch.device(name)
-
-
-def joint_major_rows(x):
-    """View a ``(K, H, A)`` view of a joint-major buffer as ``(K*H, A)`` with contiguous columns.
-
-    :param x: ``(K, H, A)`` tensor whose ``permute(2, 0, 1)`` is contiguous
-    :returns: ``(K*H, A)`` tensor ``r`` with ``r.T`` contiguous (what the fused FK wants)
-    """
-    a = x.permute(2, 0, 1)
-    if not a.is_contiguous():
-        a = a.contiguous()
-    return a.reshape(a.shape[0], -1).T
 
 
 @dataclass
@@ -72,7 +53,9 @@ class Plan:
         period ahead and the mean acceleration to it (single-level baseline)
     :param info: diagnostics: ``cost`` (best sampled discounted cost), ``mean_cost`` (that of
         the incoming mean), ``ess`` (effective sample size ``1 / sum w^2``), ``compute_ms``,
-        ``best_index``, ``shift_s``
+        ``best_index``, ``shift_s``, ``base_parked``, ``cost_terms`` (each term's share of the
+        best sample's discounted cost, name -> float, summing to 1), ``nonfinite_samples``
+        and ``nonfinite_resets`` (the core's guard)
     """
 
     reference: Reference
@@ -80,88 +63,58 @@ class Plan:
     info: dict = field(default_factory=dict)
 
 
-class StormPlanner:
+class StormPlanner(MPPI):
     """STORM-MPPI over joint accelerations (and base twists), eq. 18-27.
 
     Symbols: ``K`` = ``num_samples``, ``H`` = ``horizon``, ``beta`` (= eq. 18's ``lambda``) =
     ``temperature``, ``gamma`` = ``discount`` (eq. 19/27), ``alpha_mu`` / ``alpha_sigma`` =
     ``step_size_mean`` / ``step_size_cov`` (eq. 25/26). Every branch (fixed or mobile base,
     which cost terms, covariance adaptation) is resolved here; :meth:`optimize` has no Python
-    loop over samples or steps.
+    loop over samples or steps. The robot (joint count, limits, arm mount) is the
+    description the config names (``cfg.robot``).
 
     :param cfg: :class:`~hmppi_ros.core.config.PlannerConfig`
     """
 
     def __init__(self, cfg):
-        self.cfg = cfg
-        self.dtype = getattr(torch, cfg.dtype)
-        self.device = resolve_device(cfg.device)
-        self.mobile = cfg.robot == 'mobile'
-        self.n_act = 10 if self.mobile else 7
-        self.num_samples = int(cfg.num_samples)
-        self.horizon = int(cfg.horizon)
+        robot = robot_of(cfg)
+        n, mobile = robot.n_joints, robot.mobile
+        num_samples = int(cfg.num_samples)
         self.num_zero = int(cfg.num_zero_samples)
-        n_noise = self.num_samples - 2 - self.num_zero
+        n_noise = num_samples - 2 - self.num_zero
         if n_noise < 1:
-            raise ValueError(f'num_samples ({self.num_samples}) must exceed num_zero_samples '
+            raise ValueError(f'num_samples ({num_samples}) must exceed num_zero_samples '
                              f'+ 2 (the mean and the previous best)')
-        opts = {'dtype': self.dtype, 'device': self.device}
-        self._opts = opts
-
-        self.dt = time_grid(cfg)
-        self.knot_times = np.concatenate([[0.0], np.cumsum(self.dt)])
+        horizon = int(cfg.horizon)
+        std = list(cfg.noise_std) + (list(cfg.base_noise_std) if mobile else [])
+        if len(std) != robot.n_action:
+            raise ValueError(f'noise_std needs {n} values (robot "{robot.name}"), '
+                             f'got {len(cfg.noise_std)}')
+        bounds = [float(cfg.max_acceleration)] * n + (
+            [float(v) for v in cfg.base_max_velocity] if mobile else [])
+        std = np.repeat(np.asarray(std, dtype=float)[:, None], horizon, axis=1)
+        super().__init__(cfg, robot, time_grid(cfg), bounds, discount=cfg.discount,
+                         shift='hold', std=std, update_cov=cfg.update_cov,
+                         step_size_cov=cfg.step_size_cov, min_std=cfg.min_std,
+                         kinematics=True, compile_fk=cfg.compile)
         self.command_period = 1.0 / float(cfg.rate)
-        self._mid = self.knot_times[:-1] + self.dt / 2
-        self.integrator = Integrator(self.dt, self.mobile, **opts)
-        mount = tuple(cfg.arm_mount) if self.mobile else (0.0, 0.0, 0.0)
-        self.kinematics = PandaKinematics(arm_mount=mount, **opts)
-        self._fk = self.kinematics.forward_world
-        if cfg.compile:
-            # Inductor otherwise inlines sin/cos into every output and recomputes them.
-            self._fk = torch.compile(self.kinematics.forward_world, dynamic=False,
-                                     options={'realize_opcount_threshold': 1})
-        ctx = CostContext(mobile=self.mobile, dtype=self.dtype, device=self.device,
-                          dt=self.integrator.dt, arm_mount=tuple(cfg.arm_mount))
-        self.terms = build_costs(cfg.costs, cfg, ctx)
-        self.needs_ee = any(t.needs_ee for t in self.terms)
-
         self.noise = KnotNoise(n_noise, self.horizon, self.n_act, cfg.num_knots, seed=cfg.seed,
-                               banks=cfg.noise_banks, scales=cfg.noise_scales, **opts)
-        if self.mobile and cfg.split_noise:
+                               banks=cfg.noise_banks, scales=cfg.noise_scales, **self._opts)
+        if mobile and cfg.split_noise:
             # Whole-body samples alone let the base random-walk: the near-greedy pick is made
             # on the arm's effect, and the winner's base noise rides along unselected. So a
             # third of the samples perturb only the arm and a third only the base (interleaved
             # so every std group has all three kinds); the rest perturb both.
             lib = self.noise.library
-            lib[:, 7:, 0::3] = 0.0
-            lib[:, :7, 1::3] = 0.0
-        std = list(cfg.noise_std) + (list(cfg.base_noise_std) if self.mobile else [])
-        self.init_std = torch.as_tensor(std, **opts)[:, None].expand(-1, self.horizon)
-        bound = [float(cfg.max_acceleration)] * 7 + (
-            [float(v) for v in cfg.base_max_velocity] if self.mobile else [])
-        # Runs of equal bounds as (start, stop, bound): an in-place clamp with scalar bounds is
-        # ~9x faster than one with broadcast tensor bounds (measured, 140k elements).
-        self._bound_runs = []
-        for i, b in enumerate(bound):
-            if self._bound_runs and self._bound_runs[-1][2] == b:
-                self._bound_runs[-1][1] = i + 1
-            else:
-                self._bound_runs.append([i, i + 1, b])
-        self.gamma = torch.as_tensor(float(cfg.discount) ** np.arange(self.horizon), **opts)
-        self.beta = float(cfg.temperature)
-        self.alpha_mu = float(cfg.step_size_mean)
-        self.alpha_sigma = float(cfg.step_size_cov)
-        self.update_cov = bool(cfg.update_cov)
-        self.min_std = float(cfg.min_std)
+            lib[:, n:, 0::3] = 0.0
+            lib[:, :n, 1::3] = 0.0
         self._noise_start = 2 + self.num_zero
         # Parking (ours): inside park_radius the arm alone holds the goal; near-greedy whole-
         # body samples otherwise keep nudging the base, whose velocity action moves the hand
         # ten times more per step than the arm's finest acceleration noise.
-        self.park_radius = float(cfg.base_park_radius) if self.mobile else 0.0
+        self.park_radius = float(cfg.base_park_radius) if mobile else 0.0
         self.release_radius = max(float(cfg.base_release_radius), self.park_radius)
         self.park_rot = 2.0 * float(cfg.goal_orientation_tolerance)
-        # Joint-major sample buffer (A, K, H): see dynamics.Integrator for why.
-        self.actions = torch.empty(self.n_act, self.num_samples, self.horizon, **opts)
         self.state = None
         self.reset()
         self.set_goal(cfg.goal_position, cfg.goal_orientation)
@@ -170,12 +123,15 @@ class StormPlanner:
 
     def reset(self):
         """Forget the warm start: zero mean and best sequences, initial covariance."""
-        self.mean = torch.zeros(self.n_act, self.horizon, **self._opts)
-        self.best = torch.zeros_like(self.mean)
-        self.std = self.init_std.clone()
+        self.reset_warm_start()
         self.noise.reset()
         self._last_time = None
         self.parked = False
+
+    def reset_warm_start(self):
+        """Zero the mean and the previous best; restore the initial std (core hook)."""
+        super().reset_warm_start()
+        self.best = torch.zeros_like(self.mean)
 
     def set_goal(self, position, quaternion_xyzw):
         """Set the end-effector goal pose (world frame).
@@ -200,10 +156,8 @@ class StormPlanner:
         self.goal_position = p
         self.goal_quaternion = q / n
         self.goal_rotation = quat_to_matrix(self.goal_quaternion)
-        pos_t = torch.as_tensor(p, **self._opts)
-        rot_t = torch.as_tensor(self.goal_rotation, **self._opts)
-        for term in self.terms:
-            term.set_goal(pos_t, rot_t)
+        self.costs.set_goal(torch.as_tensor(p, **self._opts),
+                            torch.as_tensor(self.goal_rotation, **self._opts))
         self.parked = False
         return note
 
@@ -214,10 +168,11 @@ class StormPlanner:
             mobile base
         :raises ValueError: wrong shapes, non-finite values or a missing base pose
         """
+        n = self.n_joints
         q = np.asarray(state.q, dtype=float).reshape(-1)
         qd = np.asarray(state.qd, dtype=float).reshape(-1)
-        if q.shape != (7,) or qd.shape != (7,):
-            raise ValueError('state needs 7 joint positions and velocities')
+        if q.shape != (n,) or qd.shape != (n,):
+            raise ValueError(f'state needs {n} joint positions and velocities')
         base = None
         if self.mobile:
             if state.base is None:
@@ -236,25 +191,12 @@ class StormPlanner:
     # ------------------------------------------------------------------ hot path
 
     def _shift(self, elapsed):
-        """Move the warm start forward by ``elapsed`` seconds on the (non-uniform) time grid.
-
-        Each new step takes the old action in force at its midpoint plus ``elapsed``; past the
-        horizon the last action repeats (STORM's ``base_action: repeat``). Unlike STORM's index
-        roll this is exact on the non-uniform part of the grid too.
+        """Move the warm start (mean, best, and std when adapted) forward by ``elapsed`` s.
 
         :param elapsed: seconds since the previous call
         """
-        if elapsed <= 0.0:
-            return
-        idx = np.searchsorted(self.knot_times[1:], self._mid + elapsed, side='right')
-        idx = np.minimum(idx, self.horizon - 1)
-        if np.array_equal(idx, np.arange(self.horizon)):
-            return
-        index = torch.as_tensor(idx, device=self.device)
-        self.mean = self.mean[:, index]
-        self.best = self.best[:, index]
-        if self.update_cov:
-            self.std = self.std[:, index]
+        op = self.shift(elapsed)
+        self.best = TimeShift.apply(op, self.best)
 
     def _sample(self):
         """Fill the joint-major sample buffer ``(A, K, H)`` and clamp it to the bounds."""
@@ -264,22 +206,15 @@ class StormPlanner:
         a[:, 1] = self.best
         a[:, 2:s] = 0.0
         torch.addcmul(self.mean[:, None], self.noise.next(), self.std[:, None], out=a[:, s:])
-        for start, stop, b in self._bound_runs:
-            a[start:stop].clamp_(-b, b)
-        return a
+        return self.clamp_(a)
 
     def rollout_costs(self, actions):
-        """Roll out joint-major action sequences and return the per-step costs.
+        """Roll out joint-major action sequences from the last state; return per-step costs.
 
         :param actions: ``(A, K, H)`` contiguous actions
         :returns: ``(costs (K, H), rollout)``
         """
-        rollout = self.integrator.rollout(self._q0, self._qd0, actions.permute(1, 2, 0),
-                                          self._base0)
-        if self.needs_ee:
-            base = None if rollout.base is None else joint_major_rows(rollout.base)
-            rollout.ee = self._fk(joint_major_rows(rollout.q), base)
-        return total_cost(self.terms, rollout), rollout
+        return self.evaluate(actions, self._q0, self._qd0, self._base0)
 
     def optimize(self):
         """Run one MPPI iteration from the last :meth:`set_state` and return the plan.
@@ -299,28 +234,27 @@ class StormPlanner:
             self._update_parking()
         actions = self._sample()
         if self.parked:
-            actions[7:] = 0.0
+            actions[self.n_joints:] = 0.0
         costs, _ = self.rollout_costs(actions)
-        total = costs @ self.gamma                       # eq. 19: sum_h gamma^h c_h, (K,)
-        w = torch.softmax(-total / self.beta, dim=0)     # eq. 27 (normalised)
-        best = int(torch.argmax(w))
-        weighted = torch.matmul(w, actions)              # (A, H): sum_i w_i u_i
-        self.mean = (1.0 - self.alpha_mu) * self.mean + self.alpha_mu * weighted   # eq. 25
-        if self.update_cov:                              # eq. 26, diagonal per step
-            d = actions - self.mean[:, None]
-            var = torch.matmul(w, d * d)
-            var = (1.0 - self.alpha_sigma) * self.std * self.std + self.alpha_sigma * var
-            self.std = var.sqrt().clamp_(min=self.min_std)
-        self.best = actions[:, best].clone()
+        up = self.update(actions, costs)
+        if up.reset:
+            best, cost, mean_cost, shares = 0, up.min_cost, float(up.total[0]), {}
+        else:
+            best = int(torch.argmax(up.weights))
+            self.best = actions[:, best].clone()
+            cost, mean_cost = float(up.total[best]), float(up.total[0])
+            shares = self.costs.shares(best, self.gamma)
 
         reference, command = self._outputs(now)
         info = {
-            'cost': float(total[best]),
-            'mean_cost': float(total[0]),
-            'ess': float(1.0 / (w * w).sum()),
+            'cost': cost,
+            'mean_cost': mean_cost,
+            'ess': up.ess,
             'best_index': best,
             'shift_s': elapsed,
             'base_parked': self.parked,
+            'cost_terms': shares,
+            **self.guard_info(up),
             'compute_ms': (time.perf_counter() - start) * 1e3,
         }
         command.info = dict(info)
@@ -332,10 +266,11 @@ class StormPlanner:
         Parked, every sample (and so the mean and the reference) has zero base velocity.
         """
         pos, rot = self.goal_error(self.state)
+        n = self.n_joints
         if not self.parked and pos < self.park_radius and rot < self.park_rot:
             self.parked = True
-            self.mean[7:] = 0.0
-            self.best[7:] = 0.0
+            self.mean[n:] = 0.0
+            self.best[n:] = 0.0
         elif self.parked and pos > self.release_radius:
             self.parked = False
 
@@ -345,6 +280,7 @@ class StormPlanner:
         :param now: the state's time, s
         :returns: ``(Reference, ControlCommand)``
         """
+        n = self.n_joints
         mean = self.mean
         r = self.integrator.rollout(self._q0, self._qd0, mean.T[None], self._base0)
         q0 = self.state_array(self._q0)
@@ -352,19 +288,19 @@ class StormPlanner:
         q = np.vstack([q0, r.q[0].cpu().numpy()]).astype(float)
         qd = np.vstack([qd0, r.qd[0].cpu().numpy()]).astype(float)
         acts = mean.T.cpu().numpy().astype(float)            # (H, A)
-        qdd = np.vstack([acts[:, :7], np.zeros((1, 7))])     # nothing is planned past H
+        qdd = np.vstack([acts[:, :n], np.zeros((1, n))])     # nothing is planned past H
         base = base_vel = None
         twist = np.zeros(3)
         if self.mobile:
             base = np.vstack([self.state_array(self._base0), r.base[0].cpu().numpy()])
-            base_vel = np.vstack([acts[:, 7:10], np.zeros((1, 3))])
-            twist = acts[0, 7:10].copy()
+            base_vel = np.vstack([acts[:, n:], np.zeros((1, self.n_act - n))])
+            twist = acts[0, n:].copy()
         reference = Reference(times=now + self.knot_times, q=q, qd=qd, qdd=qdd, base=base,
                               base_vel=base_vel)
         # The single-level command is held for one planner period (as STORM integrates its
         # first action over control_dt = its own period): the planned state one period ahead
         # and the mean acceleration that gets there, so a zero-order hold of eq. 1 over the
-        # period matches the plan instead of aiming 0.02 s ahead for the whole period.
+        # period matches the plan instead of aiming one step ahead for the whole period.
         q_des, qd_des, _, _ = reference.sample(now + self.command_period)
         span = min(self.command_period, float(self.knot_times[-1]))
         command = ControlCommand(qdd=(qd_des - qd0) / span, q_des=q_des.copy(),
@@ -387,7 +323,8 @@ class StormPlanner:
         :param state: :class:`~hmppi_ros.core.types.RobotState`
         :returns: ``(position_error_m, orientation_error_rad)`` (geodesic angle)
         """
-        q = torch.as_tensor(np.asarray(state.q, dtype=float).reshape(1, 7), **self._opts)
+        q = torch.as_tensor(np.asarray(state.q, dtype=float).reshape(1, self.n_joints),
+                            **self._opts)
         base = None
         if self.mobile:
             base = torch.as_tensor(np.asarray(state.base, dtype=float).reshape(1, 3),
@@ -395,6 +332,19 @@ class StormPlanner:
         pos, rot = self.kinematics.forward(q, base)
         pos = pos[0].cpu().numpy().astype(float)
         rot = rot[0].cpu().numpy().astype(float)
-        c = (np.trace(self.goal_rotation.T @ rot) - 1.0) / 2.0
         return (float(np.linalg.norm(pos - self.goal_position)),
-                float(math.acos(min(1.0, max(-1.0, c)))))
+                rotation_angle(self.goal_rotation, rot))
+
+    def rollout_sample(self, n):
+        """Hand paths and costs of ``n`` of the last iteration's rollouts (for the viewer).
+
+        Computed only when called, from the rollout the last :meth:`optimize` kept by
+        reference (its forward kinematics reused): ``optimize`` itself does no extra work.
+
+        :param n: number of rollouts wanted (clipped to ``1..K``), evenly spaced over the
+            sample index (sample 0 is the incoming mean)
+        :returns: ``(hand_positions (n, H + 1, 3), costs (n,))`` numpy float64, world frame,
+            m; ``costs`` are the discounted totals ``S_k`` of eq. 19
+        :raises RuntimeError: before the first :meth:`optimize`
+        """
+        return self.sample_hands(n)

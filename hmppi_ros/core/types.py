@@ -10,8 +10,8 @@ import numpy as np
 class RobotState:
     """Measured robot state.
 
-    :param q: ``(7,)`` arm joint positions, rad
-    :param qd: ``(7,)`` arm joint velocities, rad/s
+    :param q: ``(n,)`` arm joint positions (``n = robot.n_joints``), rad
+    :param qd: ``(n,)`` arm joint velocities, rad/s
     :param base: ``(3,)`` base pose ``x, y, yaw`` in the world (m, m, rad), None on a fixed base
     :param base_vel: ``(3,)`` base twist ``vx, vy, w`` in the base frame, None on a fixed base
     :param time: time stamp, s (sim time)
@@ -29,9 +29,9 @@ class Reference:
     """A time-indexed reference trajectory from the planner (the controller queries it).
 
     :param times: ``(N,)`` absolute times of the knots, s (sim time), increasing
-    :param q: ``(N, 7)`` joint positions, rad
-    :param qd: ``(N, 7)`` joint velocities, rad/s
-    :param qdd: ``(N, 7)`` joint accelerations, rad/s^2
+    :param q: ``(N, n)`` joint positions, rad
+    :param qd: ``(N, n)`` joint velocities, rad/s
+    :param qdd: ``(N, n)`` joint accelerations, rad/s^2
     :param base: ``(N, 3)`` base poses ``x, y, yaw`` or None on a fixed base
     :param base_vel: ``(N, 3)`` base twists (base frame) or None
     """
@@ -76,9 +76,9 @@ class Reference:
 class ControlCommand:
     """Output of a controller step, before it becomes torque.
 
-    :param qdd: ``(7,)`` desired joint acceleration, rad/s^2
-    :param q_des: ``(7,)`` integrated desired position, rad
-    :param qd_des: ``(7,)`` integrated desired velocity, rad/s
+    :param qdd: ``(n,)`` desired joint acceleration, rad/s^2
+    :param q_des: ``(n,)`` integrated desired position, rad
+    :param qd_des: ``(n,)`` integrated desired velocity, rad/s
     :param base_twist: ``(3,)`` base twist ``vx, vy, w`` in the base frame, zeros if fixed
     :param info: diagnostics (cost, effective sample size, ...)
     """

@@ -1,0 +1,28 @@
+"""Cost terms as small composable units, selected by name from a list in the config.
+
+One module per family, all registered in the one registry of :mod:`.base` when this package
+is imported (so a name means the same class whatever imports first):
+
+- :mod:`.base`: :class:`Rollout`, :class:`CostContext`, :class:`CostTerm`,
+  :func:`register_cost` / :data:`COST_TERMS`, :func:`build_costs`, :func:`total_cost`,
+  :class:`CostManager` (the sum, and each term's share of it);
+- :mod:`.task`: ``pose`` (eq. 20/21), ``task_pose`` (the same term in the controller),
+  ``equilibrium`` (eq. 22);
+- :mod:`.limits`: ``joint_limits``, ``velocity``, ``stop``;
+- :mod:`.mobile`: ``base_goal`` (eq. 23), ``coordination`` (mobile only);
+- :mod:`.energy`: ``energy`` (eq. 28-31, the controller's potential field).
+
+Users add a term with :func:`register_cost` (a new, unused name) and list it under ``costs``.
+"""
+
+from .base import (COST_TERMS, CostContext, CostManager, CostTerm, Rollout, build_costs,
+                   register_cost, total_cost)
+from .energy import EnergyCost
+from .limits import JointLimitCost, StopCost, VelocityCost
+from .mobile import BaseGoalCost, CoordinationCost
+from .task import EquilibriumCost, PoseCost, TaskPoseCost
+
+__all__ = ['BaseGoalCost', 'build_costs', 'COST_TERMS', 'CoordinationCost', 'CostContext',
+           'CostManager', 'CostTerm', 'EnergyCost', 'EquilibriumCost', 'JointLimitCost',
+           'PoseCost', 'register_cost', 'Rollout', 'StopCost', 'TaskPoseCost', 'total_cost',
+           'VelocityCost']

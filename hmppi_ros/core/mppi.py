@@ -1,0 +1,406 @@
+"""The one MPPI core shared by the planner (STORM, eq. 18-27) and the controller (Energy-MPPI).
+
+:class:`MPPI` holds everything the two levels do alike, in the order of one iteration:
+
+1. **time shift** of the warm start by the time elapsed since the last call
+   (:class:`TimeShift`: ``hold`` on the planner's non-uniform grid, ``interpolate`` on the
+   controller's uniform one);
+2. **bounds**: the sampled actions are clamped in place, one scalar clamp per run of equal
+   bounds (:meth:`MPPI.clamp_`);
+3. **rollout** of all ``K`` sequences through the one integrator
+   (:class:`~hmppi_ros.core.dynamics.Integrator`, eq. 4-6) and one forward-kinematics call on
+   all ``K * H`` configurations when a cost term needs the hand (eq. 7);
+4. **cost** summation over the configured terms (:class:`~hmppi_ros.core.costs.CostManager`),
+   discounted by ``gamma^h`` when a discount is given (eq. 19);
+5. **softmax** weights ``w = softmax(-S / beta)`` (eq. 27) with the effective sample size
+   ``1 / sum w^2``;
+6. **blend** of the mean, ``mu <- (1 - alpha_mu) mu + alpha_mu sum_k w_k u_k`` (eq. 25), and,
+   when enabled, of the per-step diagonal covariance (eq. 26);
+7. a **guard** for non-finite costs: a sample whose total cost is NaN or infinite gets zero
+   weight; when none is finite, or the weights are not, the warm start is reset and counted
+   (:attr:`MPPI.nonfinite_resets`). Each step's info carries ``nonfinite_resets`` (cumulative)
+   and ``nonfinite_samples`` (this step's count).
+
+Samples live in one *joint-major* buffer ``(A, K, H)`` (each action dimension's samples and
+steps contiguous; see :class:`~hmppi_ros.core.dynamics.Integrator` for why). What differs
+stays in the subclasses: :class:`~hmppi_ros.core.storm.StormPlanner` draws Halton knot noise,
+keeps the previous best and parks the base; :class:`~hmppi_ros.core.energy.EnergyController`
+draws Gaussian noise, integrates eq. 1's desired state and smooths the base command.
+
+The guard costs nothing on the fast path: the effective sample size is computed anyway, and
+the cheapest and dearest totals come from one ``aminmax``; only when one of them is not finite
+does the masked, slower path run.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+import torch
+
+from .costs import build_costs, CostContext, CostManager
+from .costs.base import joint_major_rows
+from .dynamics import Integrator
+from .robot import ArmKinematics
+
+DTYPES = {'float32': torch.float32, 'float64': torch.float64}
+
+
+def tensor_options(cfg):
+    """Resolve a config's ``dtype`` and ``device`` (``cpu | cuda | auto``) once.
+
+    :param cfg: object with ``dtype`` (``float32 | float64``) and ``device`` fields
+    :returns: ``{'dtype': torch.dtype, 'device': torch.device}``
+    :raises ValueError: for an unknown dtype
+    """
+    if cfg.dtype not in DTYPES:
+        raise ValueError(f'dtype must be one of {sorted(DTYPES)}, got {cfg.dtype!r}')
+    name = cfg.device
+    if name == 'auto':
+        name = 'cuda' if torch.cuda.is_available() else 'cpu'
+    return {'dtype': DTYPES[cfg.dtype], 'device': torch.device(name)}
+
+
+def bound_runs(bounds):
+    """Group per-dimension action bounds into runs of equal values.
+
+    An in-place clamp with scalar bounds is ~9x faster than one with broadcast tensor bounds
+    (measured, 140k elements), so :meth:`MPPI.clamp_` clamps each run with scalars.
+
+    :param bounds: ``(A,)`` symmetric bounds ``|u_a| <= b_a``
+    :returns: list of ``(start, stop, b)``
+    """
+    runs = []
+    for i, b in enumerate(float(v) for v in bounds):
+        if runs and runs[-1][2] == b:
+            runs[-1][1] = i + 1
+        else:
+            runs.append([i, i + 1, b])
+    return [tuple(r) for r in runs]
+
+
+class TimeShift:
+    """Moves ``(A, H)`` warm-start sequences forward by the elapsed time on a time grid.
+
+    ``hold`` (the planner's): each new step takes the old action in force at its midpoint plus
+    ``elapsed``; past the horizon the last action repeats (STORM's ``base_action: repeat``).
+    Exact on a non-uniform grid too, unlike STORM's index roll.
+
+    ``interpolate`` (the controller's, uniform grid ``dt``): new step ``h`` is the old sequence
+    linearly interpolated at index ``h + elapsed / dt`` (clamped to the last step), applied as
+    a cached ``(H, H)`` matrix per distinct shift.
+
+    :param dt: ``(H,)`` step lengths, s
+    :param mode: ``hold`` or ``interpolate``
+    :param dtype: torch dtype
+    :param device: torch device
+    :raises ValueError: unknown mode, or ``interpolate`` on a non-uniform grid
+    """
+
+    CACHE = 64
+
+    def __init__(self, dt, mode='hold', dtype=torch.float32, device='cpu'):
+        dt = np.asarray(dt, dtype=float)
+        self.horizon = len(dt)
+        self.knot_times = np.concatenate([[0.0], np.cumsum(dt)])
+        self._mid = self.knot_times[:-1] + dt / 2
+        self._opts = {'dtype': dtype, 'device': torch.device(device)}
+        if mode not in ('hold', 'interpolate'):
+            raise ValueError(f'unknown time shift mode "{mode}"')
+        if mode == 'interpolate' and not np.allclose(dt, dt[0]):
+            raise ValueError('the interpolating time shift needs a uniform grid')
+        self.mode = mode
+        self.dt = float(dt[0])
+        self._cache = {}
+
+    def operator(self, elapsed):
+        """Return the shift for ``elapsed`` seconds: None (nothing moves), an index or a matrix.
+
+        :param elapsed: seconds since the previous call
+        :returns: None, ``(H,)`` long tensor (hold) or ``(H, H)`` tensor ``S^T`` (interpolate)
+        """
+        if elapsed <= 0.0:
+            return None
+        h = self.horizon
+        if self.mode == 'hold':
+            idx = np.searchsorted(self.knot_times[1:], self._mid + elapsed, side='right')
+            idx = np.minimum(idx, h - 1)
+            if np.array_equal(idx, np.arange(h)):
+                return None
+            return torch.as_tensor(idx, device=self._opts['device'])
+        key = round(elapsed / self.dt, 4)
+        m = self._cache.get(key)
+        if m is None:
+            s = np.zeros((h, h))
+            for i in range(h):
+                p = min(i + key, h - 1.0)
+                j = int(math.floor(p))
+                f = p - j
+                s[i, j] += 1.0 - f
+                if f > 0:
+                    s[i, j + 1] += f
+            m = torch.as_tensor(s.T.copy(), **self._opts)
+            if len(self._cache) < self.CACHE:
+                self._cache[key] = m
+        return m
+
+    @staticmethod
+    def apply(op, x):
+        """Shift one ``(A, H)`` sequence with an :meth:`operator` (None: unchanged).
+
+        :param op: result of :meth:`operator`
+        :param x: ``(A, H)`` tensor
+        :returns: the shifted ``(A, H)`` tensor (``x`` itself when ``op`` is None)
+        """
+        if op is None:
+            return x
+        if op.dtype == torch.long:
+            return x[:, op]
+        return x @ op
+
+
+@dataclass
+class Update:
+    """Result of :meth:`MPPI.update`.
+
+    :param weights: ``(K,)`` softmax weights (zeros after a reset)
+    :param total: ``(K,)`` total (discounted) sample costs
+    :param ess: effective sample size ``1 / sum w^2`` (0 after a reset)
+    :param min_cost: lowest total cost (``inf`` when none is finite)
+    :param nonfinite_samples: samples with a non-finite total this step
+    :param reset: True when the guard reset the warm start instead of updating
+    """
+
+    weights: torch.Tensor
+    total: torch.Tensor
+    ess: float
+    min_cost: float
+    nonfinite_samples: int
+    reset: bool
+
+
+class MPPI:
+    """Shared MPPI machinery (see the module docstring); subclassed by the two levels.
+
+    Symbols: ``K`` = ``num_samples``, ``H`` = horizon, ``A`` = ``robot.n_action``,
+    ``beta`` = ``temperature`` (eq. 18's ``lambda``), ``gamma`` = ``discount`` (eq. 19/27),
+    ``alpha_mu`` / ``alpha_sigma`` = step sizes of eq. 25/26.
+
+    :param cfg: component config (``robot``, ``num_samples``, ``temperature``,
+        ``step_size_mean``, ``costs`` and one section per term, ``arm_mount``, ``dtype``,
+        ``device``)
+    :param robot: :class:`~hmppi_ros.core.description.RobotDescription`
+    :param dt: ``(H,)`` step lengths of the rollouts, s
+    :param bounds: ``(A,)`` symmetric action bounds
+    :param discount: ``gamma`` of eq. 19, or None for a plain sum over the steps
+    :param shift: :class:`TimeShift` mode
+    :param std: ``(A, H)`` initial sampling std (the covariance blend adapts it), or None
+    :param update_cov: blend the covariance (eq. 26)
+    :param step_size_cov: ``alpha_sigma``
+    :param min_std: floor of the adapted std
+    :param kinematics: build the forward kinematics even when no cost term needs it
+    :param compile_fk: ``torch.compile`` the batched forward kinematics
+    """
+
+    def __init__(self, cfg, robot, dt, bounds, discount=None, shift='hold', std=None,
+                 update_cov=False, step_size_cov=0.0, min_std=0.0, kinematics=False,
+                 compile_fk=False):
+        self.cfg = cfg
+        self.robot = robot
+        self.mobile = robot.mobile
+        self.n_joints = robot.n_joints
+        self.n_act = robot.n_action
+        self._opts = tensor_options(cfg)
+        self.dtype = self._opts['dtype']
+        self.device = self._opts['device']
+        self.num_samples = int(cfg.num_samples)
+        self.dt = np.asarray(dt, dtype=float)
+        self.horizon = len(self.dt)
+        self.knot_times = np.concatenate([[0.0], np.cumsum(self.dt)])
+        self.integrator = Integrator(self.dt, self.mobile, **self._opts)
+        self.time_shift = TimeShift(self.dt, shift, **self._opts)
+
+        mount = tuple(getattr(cfg, 'arm_mount', None) or robot.arm_mount)
+        ctx = CostContext(robot, self.dtype, self.device, self.integrator.dt, arm_mount=mount)
+        self.costs = CostManager(build_costs(cfg.costs, cfg, ctx))
+        self.terms = self.costs.terms
+        self.needs_ee = self.costs.needs_ee
+        self.kinematics = None
+        self._fk = None
+        if self.needs_ee or kinematics:
+            self.kinematics = ArmKinematics(robot, arm_mount=mount, **self._opts)
+            self._fk = self.kinematics.forward_world
+            if compile_fk:
+                # Inductor otherwise inlines sin/cos into every output and recomputes them.
+                self._fk = torch.compile(self.kinematics.forward_world, dynamic=False,
+                                         options={'realize_opcount_threshold': 1})
+
+        bounds = [float(b) for b in bounds]
+        if len(bounds) != self.n_act:
+            raise ValueError(f'{self.n_act} action bounds needed, got {len(bounds)}')
+        self._bound_runs = bound_runs(bounds)
+        self.gamma = None if discount is None else torch.as_tensor(
+            float(discount) ** np.arange(self.horizon), **self._opts)
+        self.beta = float(cfg.temperature)
+        self.alpha_mu = float(cfg.step_size_mean)
+        self.update_cov = bool(update_cov)
+        self.alpha_sigma = float(step_size_cov)
+        self.min_std = float(min_std)
+        self.init_std = None if std is None else torch.as_tensor(std, **self._opts)
+        self.actions = torch.empty(self.n_act, self.num_samples, self.horizon, **self._opts)
+        self.nonfinite_resets = 0
+        self._last = None          # (rollout, q0, base0, total) of the last iteration
+
+    # ------------------------------------------------------------------ warm start
+
+    def reset_warm_start(self):
+        """Zero the mean; restore the initial std. Subclasses add their own warm state."""
+        self.mean = torch.zeros(self.n_act, self.horizon, **self._opts)
+        if self.init_std is not None:
+            self.std = self.init_std.clone()
+
+    def shift(self, elapsed):
+        """Move the warm start forward by ``elapsed`` seconds (:class:`TimeShift`).
+
+        Subclasses that keep more ``(A, H)`` sequences shift them with
+        :meth:`shift_operator` and :meth:`TimeShift.apply`.
+
+        :param elapsed: seconds since the previous call
+        :returns: the operator used (None when nothing moved)
+        """
+        op = self.time_shift.operator(elapsed)
+        self.mean = TimeShift.apply(op, self.mean)
+        if self.update_cov:
+            self.std = TimeShift.apply(op, self.std)
+        return op
+
+    # ------------------------------------------------------------------ hot path
+
+    def clamp_(self, actions):
+        """Clamp a joint-major ``(A, K, H)`` buffer to the action bounds, in place.
+
+        :param actions: ``(A, K, H)`` tensor
+        :returns: ``actions``
+        """
+        for start, stop, b in self._bound_runs:
+            actions[start:stop].clamp_(-b, b)
+        return actions
+
+    def evaluate(self, actions, q0, qd0, base0=None):
+        """Roll out joint-major action sequences and return their per-step costs.
+
+        :param actions: ``(A, K, H)`` contiguous actions
+        :param q0: ``(n,)`` joint positions, rad
+        :param qd0: ``(n,)`` joint velocities, rad/s
+        :param base0: ``(3,)`` base pose ``x, y, yaw`` (mobile only)
+        :returns: ``(costs (K, H), rollout)``
+        """
+        rollout = self.integrator.rollout_joint_major(q0, qd0, actions, base0)
+        if self.needs_ee:
+            base = None if rollout.base is None else joint_major_rows(rollout.base)
+            rollout.ee = self._fk(rollout.q_jm.reshape(self.n_joints, -1).T, base)
+        self._last = (rollout, q0, base0, None)
+        return self.costs(rollout), rollout
+
+    def update(self, actions, costs):
+        """Weight the samples and blend the mean (eq. 19, 25-27), behind the non-finite guard.
+
+        :param actions: ``(A, K, H)`` the evaluated actions
+        :param costs: ``(K, H)`` their per-step costs
+        :returns: :class:`Update`
+        """
+        total = costs @ self.gamma if self.gamma is not None else costs.sum(-1)   # eq. 19
+        w = torch.softmax(total / -self.beta, dim=0)                              # eq. 27
+        ess = 1.0 / float(torch.dot(w, w))
+        lo, hi = (float(v) for v in torch.aminmax(total))
+        bad = 0
+        if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(ess)):
+            w, ess, lo, bad = self._guarded_weights(total)
+            if w is None:
+                self.nonfinite_resets += 1
+                self.reset_warm_start()
+                self._keep_total(total)
+                return Update(torch.zeros_like(total), total, 0.0, lo, bad, True)
+        weighted = torch.matmul(w, actions)                     # (A, H): sum_k w_k u_k
+        self.mean = ((1.0 - self.alpha_mu) * self.mean).add_(self.alpha_mu * weighted)  # eq. 25
+        if self.update_cov:                                     # eq. 26, diagonal per step
+            d = actions - self.mean[:, None]
+            var = torch.matmul(w, d * d)
+            var = (1.0 - self.alpha_sigma) * self.std * self.std + self.alpha_sigma * var
+            self.std = var.sqrt().clamp_(min=self.min_std)
+        self._keep_total(total)
+        return Update(w, total, ess, lo, bad, False)
+
+    def _keep_total(self, total):
+        """Remember the totals of the last evaluated rollout (for :meth:`sample_hands`)."""
+        if self._last is not None:
+            self._last = self._last[:3] + (total,)
+
+    def _guarded_weights(self, total):
+        """Weights with every non-finite total at zero weight (the guard's slow path).
+
+        The finite totals are shifted by their minimum before the division by ``beta``, so a
+        tiny temperature cannot overflow them into ``-inf``.
+
+        :param total: ``(K,)`` totals, some not finite
+        :returns: ``(w, ess, min_cost, nonfinite_samples)``; ``w`` is None when no sample is
+            finite or the weights still are not
+        """
+        finite = torch.isfinite(total)
+        n_ok = int(finite.sum())
+        bad = int(total.shape[0]) - n_ok
+        if n_ok == 0:
+            return None, 0.0, math.inf, bad
+        inf = torch.tensor(math.inf, dtype=total.dtype, device=total.device)
+        z = torch.where(finite, total, inf)
+        lo = float(z.min())
+        w = torch.softmax((z - lo) / -self.beta, dim=0)
+        ess = 1.0 / float(torch.dot(w, w))
+        if not math.isfinite(ess):
+            return None, 0.0, lo, bad
+        return w, ess, lo, bad
+
+    def guard_info(self, update):
+        """Return the guard's entries of a step's info dict.
+
+        :param update: :class:`Update` of this step
+        """
+        return {'nonfinite_resets': self.nonfinite_resets,
+                'nonfinite_samples': update.nonfinite_samples}
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def sample_hands(self, n):
+        """Hand paths and costs of ``n`` samples of the last iteration (computed on demand).
+
+        The samples are evenly spaced over the sample index (sample 0 included), so every
+        group of the noise library shows. Nothing is copied during the iteration: the last
+        rollout is kept by reference and its forward kinematics reused when a cost term
+        computed it.
+
+        :param n: samples wanted (clipped to ``1..K``)
+        :returns: ``(hand (n, H + 1, 3), costs (n,))`` float64 numpy arrays, world frame; the
+            first point of every path is the hand at the measured state
+        :raises RuntimeError: before the first iteration
+        """
+        if self._last is None or self._last[3] is None:
+            raise RuntimeError('no rollouts yet: call the optimizer first')
+        if self._fk is None:
+            raise RuntimeError('no forward kinematics: no cost term needs the hand')
+        rollout, q0, base0, total = self._last
+        k, h = rollout.shape
+        n = max(1, min(int(n), k))
+        idx = torch.as_tensor(np.unique(np.linspace(0, k - 1, n).round().astype(np.int64)),
+                              device=self.device)
+        with torch.inference_mode():
+            if rollout.ee is not None:
+                p = rollout.ee.p.reshape(3, k, h)[:, idx]                  # (3, n, H)
+            else:
+                q = rollout.q[idx].reshape(-1, self.n_joints)
+                base = None if rollout.base is None else rollout.base[idx].reshape(-1, 3)
+                p = self._fk(q, base).p.reshape(3, len(idx), h)
+            start = self._fk(q0[None], None if base0 is None else base0[None]).p  # (3, 1)
+            paths = torch.cat([start[:, None].expand(-1, len(idx), -1), p], dim=2)
+            hand = paths.permute(1, 2, 0).cpu().numpy().astype(np.float64)
+            costs = total[idx].cpu().numpy().astype(np.float64)
+        return hand, costs
