@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Thin wrapper: hmppi echo TOPIC [--count N] [--hz] [--field F]: print a topic as YAML, or its rate.
+# Thin wrapper: hmppi echo TOPIC [--count N] [--hz] [--field F]: a topic as YAML, or its rate.
 # Joins the newest scripts/run.sh stack (log/latest/ros_env) unless ROS_DOMAIN_ID is exported.
 set -eo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

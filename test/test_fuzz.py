@@ -139,3 +139,11 @@ def test_same_compares_parameter_values():
     assert fuzz._same(arr, ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                                           double_array_value=[1.0]))
     assert not fuzz._same(arr, one)
+
+
+def test_fuzz_refuses_anything_but_localhost_discovery():
+    fuzz.local_only({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    for env in ({}, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'},
+                {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.2'}):
+        with pytest.raises(RuntimeError, match='only on this machine'):
+            fuzz.local_only(env)

@@ -921,6 +921,9 @@ def main(argv=None):
     if not args.rate > 0:
         p.error('--rate must be > 0')
     log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix='hmppi_faults_'))
+    # Our own participant discovers on this machine only, like the stack (ros_env).
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_STATIC_PEERS', None)
     params = config_path(args.config)
     if args.fuzz is None and stack_robot(params).mobile:
         p.error('the fault scenarios need a fixed-base config (--fuzz runs on any)')

@@ -34,6 +34,7 @@ discovery (:class:`~hmppi_ros.stack.launch.Stack`).
 
 import importlib
 import math
+import os
 import time
 
 import numpy as np
@@ -861,6 +862,24 @@ def _same(a, b):
     return list(x) == list(y) if not isinstance(x, (str, bool, int)) else x == y
 
 
+def local_only(env=None):
+    """Refuse to fuzz unless discovery stays on this machine (localhost, no static peers).
+
+    The stack's nodes run with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in their own leased
+    domain (:func:`~hmppi_ros.stack.launch.ros_env`); the fuzzing participant must too.
+
+    :param env: environment to check (default ``os.environ``)
+    :raises RuntimeError: discovery could reach other hosts
+    """
+    env = os.environ if env is None else env
+    rng = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')
+    peers = env.get('ROS_STATIC_PEERS', '').strip()
+    if rng != 'LOCALHOST' or peers:
+        raise RuntimeError(f'the fuzz sends only on this machine: needs '
+                           f'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and no ROS_STATIC_PEERS '
+                           f'(have {rng or "unset"!r}, peers {peers or "none"!r})')
+
+
 def fuzz(probe, seconds, seed=0, rate=100.0, goal=None, goal_timeout=180.0, skip=(),
          out=None):
     """Fuzz a running stack for ``seconds``, restore, then reach a goal; return the result.
@@ -877,6 +896,7 @@ def fuzz(probe, seconds, seed=0, rate=100.0, goal=None, goal_timeout=180.0, skip
     :returns: dict; ``ok`` is True when every check passed
     """
     say = out or (lambda line: None)
+    local_only()
     f = Fuzz(probe, seed=seed, rate=rate, skip=skip)
     f.monitor()
     say('[fuzz] discovering what the nodes take, learning templates and parameters')
