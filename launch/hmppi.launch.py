@@ -6,11 +6,16 @@ starts the same three executables. Arguments:
 - ``robot``: ``fixed`` (default), ``mobile``, ``iiwa`` or any robot with a ``config/ROBOT.yaml``
   (``fixed`` and ``mobile`` read ``config/fixed_base.yaml`` / ``config/mobile_base.yaml``);
 - ``params``: a params file instead of the robot's;
-- ``view``: ``true`` also starts ``hmppi view`` (the browser view, ``view_port``, 8080).
+- ``view``: ``true`` also starts ``hmppi view`` (the browser view, ``view_port``, 8080);
+- ``tf``: ``true`` (default) starts ``robot_state_publisher`` with the simulator's URDF, which
+  turns ``joint_states`` into ``/tf`` (the nodes publish no ``/tf``: ``tf2_msgs`` is not on
+  PyPI; see docs/view.md).
 
-RViz: add RobotModel (Description Topic ``/robot_description``), Path
+RViz: Fixed Frame ``world`` (the fixed-base arm's ``panda_link0`` sits at its origin); add
+RobotModel (Description Topic ``/robot_description``), Path
 (``/hmppi_planner/optimal_trajectory``), MarkerArray (``/hmppi_planner/rollouts``,
-``/hmppi_sim/pushes``) and Wrench (``/ft_sensor``); Fixed Frame ``world``.
+``/hmppi_sim/pushes``) and Wrench (``/ft_sensor``). On the mobile base ``/tf`` has no
+``world`` -> ``base_link`` transform (``odom`` carries it).
 """
 
 import os
@@ -43,6 +48,18 @@ def nodes(context):
                  parameters=[params]) for exe in EXECUTABLES]
 
 
+def state_publisher(context):
+    """robot_state_publisher with the URDF the simulator loads (``/tf`` from joint_states)."""
+    from hmppi_ros.ros.viz import file_uris
+    from hmppi_ros.sim.assets import robot_urdf_text
+    urdf = file_uris(robot_urdf_text(LaunchConfiguration('robot').perform(context)))
+    # Its own copy of the description goes to another topic: the sim's is the one to read.
+    return [Node(package='robot_state_publisher', executable='robot_state_publisher',
+                 parameters=[{'robot_description': urdf}], output='screen',
+                 remappings=[('robot_description', 'robot_state_publisher/robot_description')],
+                 condition=IfCondition(LaunchConfiguration('tf')))]
+
+
 def generate_launch_description():
     """Declare the arguments, the three nodes and the optional browser view."""
     return LaunchDescription([
@@ -54,7 +71,10 @@ def generate_launch_description():
                               description='also start hmppi view (browser 3-D view)'),
         DeclareLaunchArgument('view_port', default_value='8080',
                               description='port of hmppi view'),
+        DeclareLaunchArgument('tf', default_value='true',
+                              description='start robot_state_publisher (/tf)'),
         OpaqueFunction(function=nodes),
+        OpaqueFunction(function=state_publisher),
         ExecuteProcess(cmd=['hmppi', 'view', '--view-port', LaunchConfiguration('view_port')],
                        output='screen', condition=IfCondition(LaunchConfiguration('view'))),
     ])

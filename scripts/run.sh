@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # Run the whole stack: hmppi_sim (1 kHz), hmppi_planner (10 Hz), hmppi_controller (200 Hz).
 #
-# Usage: scripts/run.sh [fixed|mobile|iiwa|ROBOT] [--single-level] [--gui] [--goal X Y Z]
+# Usage: scripts/run.sh [fixed|mobile|iiwa|ROBOT] [--single-level [--at-1khz]] [--gui]
+#                       [--goal X Y Z]
 #                       [--keep] [--timeout S] [--only sim,planner,controller] [--params FILE]
-#                       [--set NODE:NAME:=VALUE]...
+#                       [--set NODE:NAME:=VALUE]... [--view] [--view-port N]
 #
+# --single-level: STORM alone sends torques at its own rate (mode single_level, the report's
+# baseline), no controller; with --at-1khz (mode single_level_1khz) it publishes its
+# trajectory and the sim tracks it with eq. 1 every physics step (track_reference). The sim's
+# command timeout follows the command rate by itself (1.5 intervals; see hmppi_sim).
 # The robot names its node config: fixed -> config/fixed_base.yaml, mobile ->
 # config/mobile_base.yaml, any other ROBOT -> config/ROBOT.yaml (iiwa: the KUKA LBR iiwa 7).
 #
@@ -13,6 +18,8 @@
 # Logs: log/run_<time>/{sim,planner,controller}.log (log/latest points at the newest run;
 # HMPPI_LOG_DIR replaces log/).
 # Join from another shell: the scripts/*.sh wrappers pick up log/latest/ros_env by themselves.
+# --view also starts `hmppi view` (a 3-D view in the browser, http://127.0.0.1:8080 or
+# --view-port N; its URL is printed) and keeps the stack running until Ctrl-C, as --keep.
 set -eo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -20,6 +27,7 @@ usage() { awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "${BA
 
 robot=fixed
 single=0
+at1k=0
 gui=0
 keep=0
 goal=()
@@ -27,10 +35,13 @@ timeout=""
 only="sim,planner,controller"
 params=""
 sets=()
+view=0
+view_port=8080
 while [ $# -gt 0 ]; do
   case "$1" in
     fixed|mobile|iiwa) robot="$1" ;;
     --single-level) single=1 ;;
+    --at-1khz) at1k=1 ;;
     --gui) gui=1 ;;
     --keep) keep=1 ;;
     --goal)
@@ -44,6 +55,10 @@ while [ $# -gt 0 ]; do
       params="$2"; shift ;;
     --set) [ $# -ge 2 ] || { echo "[run] --set needs NODE:NAME:=VALUE" >&2; exit 64; }
       sets+=("$2"); shift ;;
+    --view) view=1; keep=1 ;;
+    --view-port) [ $# -ge 2 ] || { echo "[run] --view-port needs N" >&2; exit 64; }
+      [[ "$2" =~ ^[0-9]+$ ]] || { echo "[run] --view-port: not a port: $2" >&2; exit 64; }
+      view_port="$2"; view=1; keep=1; shift ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "[run] unknown argument: $1" >&2; usage >&2; exit 64 ;;
     *)
@@ -103,10 +118,17 @@ sim_args=()
 planner_args=()
 controller_args=()
 [ "$gui" = 1 ] && sim_args+=(-p gui:=true)
+[ "$at1k" = 1 ] && [ "$single" = 0 ] && { echo "[run] --at-1khz needs --single-level" >&2; exit 64; }
 if [ "$single" = 1 ]; then
-  planner_args+=(-p mode:=single_level)
-  # The planner's torques come every 1/rate s: the sim must hold them that long, not 50 ms.
-  sim_args+=(-p command_timeout:=0.25)
+  if [ "$at1k" = 1 ]; then
+    planner_args+=(-p mode:=single_level_1khz)
+    sim_args+=(-p track_reference:=true)
+  else
+    planner_args+=(-p mode:=single_level)
+    # The planner's torques come every 1/rate s: the sim must hold them that long, not 50 ms
+    # (the sim also stretches its timeout to 1.5 measured intervals; this covers the first).
+    sim_args+=(-p command_timeout:=0.25)
+  fi
   only="${only//,controller/}"; only="${only//controller,/}"
   [ "$only" = controller ] && only=""
 fi
@@ -166,12 +188,29 @@ has controller && start controller hmppi_controller --ros-args --params-file "$p
 [ ${#pids[@]} -gt 0 ] || { echo "[run] nothing to start (--only $only)" >&2; exit 64; }
 
 mode=hierarchical; [ "$single" = 1 ] && mode=single_level
+[ "$at1k" = 1 ] && mode=single_level_1khz
 echo "[run] $robot robot, $mode, nodes: ${names[*]} (pids ${pids[*]})"
 echo "[run] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
 echo "[run] logs in ${logdir#"$root"/}; watch with: scripts/echo.sh ee_pose"
 
 status_args=()
 for pid in "${pids[@]}"; do status_args+=(--pid "$pid"); done
+if [ "$view" = 1 ]; then
+  # Beside the nodes (stopped with them), not watched by the status monitor: a closed view
+  # does not end the run.
+  start view hmppi view --view-port "$view_port"
+  for _ in $(seq 120); do
+    grep -q 'open http' "$logdir/view.log" 2>/dev/null && break
+    alive "${pids[-1]}" || break
+    sleep 0.5
+  done
+  url="$(grep -o 'open http[^ ]*' "$logdir/view.log" 2>/dev/null | head -n 1)"
+  if [ -n "$url" ]; then
+    echo "[run] view: ${url#open } (Ctrl-C stops the stack and the view)"
+  else
+    echo "[run] view did not start; see ${logdir#"$root"/}/view.log" >&2
+  fi
+fi
 if [ "$keep" = 1 ]; then
   hmppi status "${status_args[@]}" &
 else

@@ -404,21 +404,17 @@ class SimViz:
 
 
 def world_urdf_text(world, cfg):
-    """Return the URDF text the world loaded (``world.urdf_text`` when it keeps one).
+    """Return the URDF text the world loaded (``world.urdf_text``), else rebuild it.
 
     :param world: :class:`~hmppi_ros.sim.world.World`
     :param cfg: :class:`~hmppi_ros.core.config.SimConfig`
-    :returns: URDF XML, or '' when it cannot be had
+    :returns: URDF XML with absolute mesh paths, or '' when it cannot be had
     """
     text = getattr(world, 'urdf_text', None)
     if text:
         return text
     from ..sim import assets
     try:
-        if getattr(world, 'mobile', False):
-            return assets.mobile_urdf_text(cfg.arm_mount)
-        if cfg.robot == 'fixed':
-            return assets.panda_urdf_text()
-    except (OSError, ValueError):
-        pass
-    return ''
+        return assets.robot_urdf_text(cfg.robot, getattr(cfg, 'arm_mount', None))
+    except (OSError, ValueError, KeyError, AttributeError, TypeError):
+        return ''

@@ -1028,16 +1028,16 @@ def main(argv=None):
         except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError) as exc:
             print(f'hmppi view: --world {args.world}: {exc}', file=sys.stderr)
             return cli.EXIT_FAIL
-    stopping = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopping.set())
-    stop = stopping.is_set
     try:
         source = ReplaySource(args.replay, args.speed, not args.no_loop) if args.replay \
             else LiveSource()
     except (OSError, ValueError) as exc:
         print(f'hmppi view: {exc}', file=sys.stderr)
         return cli.EXIT_FAIL
+    stopping = threading.Event()
+    old = {sig: signal.signal(sig, lambda *_: stopping.set())
+           for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop = stopping.is_set
     view = SceneView(args.host, args.port, actions=None if args.replay else source,
                      shapes=shapes, collision_meshes=args.collision_meshes,
                      title='hmppi view' + (f' - {Path(args.replay).name}' if args.replay
@@ -1054,6 +1054,8 @@ def main(argv=None):
     finally:
         view.stop()
         source.close()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     return cli.EXIT_OK
 
 
