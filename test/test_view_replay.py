@@ -66,7 +66,7 @@ def test_replay_gives_the_newest_message_per_topic(tmp_path, monkeypatch):
     assert list(later.messages['joint_states'].position) == pytest.approx([1.7])
     assert later.diagnostics['hmppi_sim: physics']['sim_time_s'] == 1.0
     # Past the end (+1 s pause) it loops: time goes back to the start.
-    clock['t'] = 100.0 + 2.99 + 0.25
+    clock['t'] = 100.0 + 2.99 + 0.255
     looped = src.poll()
     assert list(looped.messages['joint_states'].position) == [0.25]
 
