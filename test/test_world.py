@@ -234,7 +234,16 @@ def test_sphere_centres_match_pytorch_kinematics(name):
         base = torch.randn(3, 4, 3, generator=g, dtype=torch.float64)
     ref = ReferenceSpheres(robot).points(q.reshape(12, -1),
                                          None if base is None else base.reshape(12, 3))
-    assert torch.allclose(term.centers(rollout_of(q, base)), ref, atol=1e-12)
+    keep = moving(robot)
+    assert sum(keep) < len(keep) or robot.mobile        # a fixed base's own spheres are left out
+    assert torch.allclose(term.centers(rollout_of(q, base)), ref[:, keep], atol=1e-12)
+
+
+def moving(robot):
+    """Mask of the spheres that move with the joints or the base (the obstacle term's)."""
+    arm = [robot.mobile or s.link != robot.base_link for s in robot.collision_spheres]
+    return torch.tensor(arm + [True] * (len(robot.base.collision_spheres) if robot.mobile
+                                        else 0))
 
 
 def ready_spheres(robot, base=None):
@@ -255,6 +264,8 @@ def ball_cost(centres, radii, ball, ball_radius, weight, margin):
 def test_obstacle_cost_is_weighted_intrusion_into_the_margin():
     robot = load_robot('fixed')
     centres, radii = ready_spheres(robot)
+    keep = moving(robot)
+    centres, radii = centres[keep], radii[keep]
     k = int(torch.argmin(centres[:, 2] - radii))          # the lowest sphere (hand pointing down)
     # a ball 0.02 below that sphere: clearance 0.02, 0.03 inside the 0.05 margin
     ball = (centres[k] - torch.tensor([0.0, 0.0, radii[k] + 0.05 + 0.02],
@@ -275,6 +286,8 @@ def test_obstacle_cost_is_weighted_intrusion_into_the_margin():
 def test_obstacle_cost_world_switch_and_allowed_contact():
     robot = load_robot('fixed')
     centres, radii = ready_spheres(robot)
+    keep = moving(robot)
+    centres, radii = centres[keep], radii[keep]
     k = int(torch.argmin(centres[:, 2] - radii))
     top = float(centres[k, 2] - radii[k]) - 0.01      # 0.01 below the lowest sphere
     table = {'name': 'table', 'type': 'box', 'position': [0.0, 0.0, top - 0.05],

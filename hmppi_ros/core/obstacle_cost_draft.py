@@ -17,23 +17,22 @@ chain for all ``K*H`` states, no loop over samples), and penalise clearance belo
   ``c = w * sum_(i,j) relu(m - (||c_i - c_j|| - r_i - r_j))``. STORM learns this with an MLP
   whose weights it does not ship; pairs of spheres are exact for the spheres and cheap.
 
-Integration (to move into ``core/costs/``): the terms read ``ctx.robot`` (a
-:class:`~hmppi_ros.core.description.RobotDescription`) and ``ctx.world`` (an
-:class:`~hmppi_ros.core.world.ObstacleWorld` or None), two fields the real
-:class:`~hmppi_ros.core.costs.CostContext` should gain; :func:`draft_context` attaches them
+Integration (to move into ``core/costs/``): the terms read ``ctx.robot`` and ``ctx.world``
+(an :class:`~hmppi_ros.core.world.ObstacleWorld` or None), a field the real
+:class:`~hmppi_ros.core.costs.CostContext` should gain; :func:`draft_context` attaches it
 meanwhile. :class:`ObstacleCostConfig` and :class:`SelfCollisionCostConfig` are the config
-sections to add to the planner and controller configs. A rollout that already carries sphere
-centres (``rollout.spheres``, ``(K*H, S, 3)``, computed once for both terms) is used as is.
+sections to add to the planner and controller configs.
 
 :class:`ReferenceSpheres` computes the same centres through pytorch-kinematics
 (``forward_kinematics(..., end_only=False)``): slow, an independent check for tests.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 
 from .costs import CostContext, CostTerm, register_cost
+from .costs.base import joint_major_rows
 from .description import load_robot
 from .robot import ArmKinematics
 from .world import WorldGeometry
@@ -57,6 +56,7 @@ class SelfCollisionCostConfig:
     weight: float = 1000.0          # 1/m, per pair and unit of intrusion into the margin
     margin: float = 0.02            # m
     min_joints: int = 2             # pairs whose links are at least this many joints apart
+    prune_samples: int = 4096       # configurations that find the pairs able to meet (0: all)
 
 
 def draft_context(robot, world=None, dtype=torch.float32, device='cpu', dt=None, horizon=20):
@@ -72,22 +72,9 @@ def draft_context(robot, world=None, dtype=torch.float32, device='cpu', dt=None,
     robot = load_robot(robot) if isinstance(robot, str) else robot
     if dt is None:
         dt = torch.full((horizon,), 0.02, dtype=dtype, device=device)
-    ctx = CostContext(mobile=robot.mobile, dtype=dtype, device=torch.device(device), dt=dt,
-                      arm_mount=tuple(robot.arm_mount))
-    ctx.robot = robot
+    ctx = CostContext(robot=robot, dtype=dtype, device=torch.device(device), dt=dt)
     ctx.world = world
     return ctx
-
-
-def _rows(x):
-    """``(K, H, A)`` -> ``(K*H, A)`` whose transpose is contiguous (what the fused FK reads).
-
-    Free for a view of a joint-major buffer (the planner's layout), one copy otherwise.
-    """
-    a = x.permute(2, 0, 1)
-    if not a.is_contiguous():
-        a = a.contiguous()
-    return a.reshape(a.shape[0], -1).T
 
 
 class _SphereTerm(CostTerm):
@@ -95,14 +82,20 @@ class _SphereTerm(CostTerm):
 
     needs_ee = False
 
+    #: leave out the spheres that never move (the arm base's on a fixed base): their cost is
+    #: the same for every sample, which changes no MPPI weight
+    moving_only = False
+
     def __init__(self, cfg, ctx):
         super().__init__(cfg, ctx)
-        robot = getattr(ctx, 'robot', None)
-        if robot is None:
-            raise ValueError(f'cost term "{self.name}" needs the robot description in the cost '
-                             'context (ctx.robot)')
-        self.robot = robot
-        self.kin = ArmKinematics(robot, dtype=ctx.dtype, device=ctx.device)
+        robot = self.robot
+        opts = {'dtype': ctx.dtype, 'device': ctx.device, 'arm_mount': ctx.arm_mount}
+        self.kin = ArmKinematics(robot, **opts)
+        if self.moving_only and not robot.mobile:
+            depth = link_joint_depths(self.kin)
+            moving = tuple(s for s in robot.collision_spheres if depth[s.link] > 0)
+            if len(moving) < len(robot.collision_spheres):
+                self.kin = ArmKinematics(replace(robot, collision_spheres=moving), **opts)
         self.radii = self.kin.sphere_radii
         self.mobile = robot.mobile
         self.margin = float(cfg.margin)
@@ -110,18 +103,13 @@ class _SphereTerm(CostTerm):
     def columns(self, rollout):
         """Collision-sphere centres of every state in the columns layout.
 
-        :param rollout: :class:`~hmppi_ros.core.costs.Rollout`; a ``spheres`` attribute
-            (``(K*H, S, 3)`` world centres, computed once for several terms) is used as is
+        :param rollout: :class:`~hmppi_ros.core.costs.Rollout`
         :returns: ``(x, y, z)``, each ``(S, K*H)``, world, m; sample-major along ``K*H``
         """
-        spheres = getattr(rollout, 'spheres', None)
-        if spheres is not None:
-            c = spheres.permute(1, 2, 0)
-            return c[:, 0], c[:, 1], c[:, 2]
         # ArmKinematics.points computes (S, 3, N) and returns the (N, S, 3) view of it, so
         # this permute is free. With the base at the origin: the planar base transform is
         # done here because points(q, base) returns (S, N, 3) at 92ab1e5 (reported).
-        c = self.kin.points(_rows(rollout.q)).permute(1, 2, 0)
+        c = self.kin.points(joint_major_rows(rollout.q)).permute(1, 2, 0)
         x, y, z = c[:, 0], c[:, 1], c[:, 2]
         if not self.mobile:
             return x, y, z
@@ -148,6 +136,8 @@ class ObstacleCost(_SphereTerm):
     :param cfg: :class:`ObstacleCostConfig`
     :param ctx: cost context with ``robot`` and ``world`` (see :func:`draft_context`)
     """
+
+    moving_only = True
 
     def __init__(self, cfg, ctx):
         super().__init__(cfg, ctx)
@@ -208,34 +198,46 @@ def link_joint_depths(kin):
     return out
 
 
-def self_collision_pairs(robot, margin=0.02, min_joints=2, kin=None):
+def self_collision_pairs(robot, margin=0.02, min_joints=2, kin=None, samples=4096, seed=0):
     """Sphere pairs the self-collision term checks.
 
-    A pair counts when its links are ``min_joints`` or more moving joints apart and the two
+    A pair counts when its links are ``min_joints`` or more moving joints apart, the two
     spheres are clear by ``margin`` at the ready pose (overlaps there are artefacts of the
-    coarse spheres, and the robot starts there).
+    spheres, and the robot starts there), and they come within ``margin`` of each other in at
+    least one of ``samples`` seeded uniform configurations inside the joint limits: pairs the
+    joint limits keep apart (about half of the Panda's) would only cost time.
 
     :param robot: robot description
     :param margin: m
     :param min_joints: least number of joints between the two links
     :param kin: optional :class:`~hmppi_ros.core.robot.ArmKinematics` (float64 preferred)
+    :param samples: configurations drawn to find the pairs that can meet (0 keeps all)
+    :param seed: seed of that draw
     :returns: ``(i (P,), j (P,))`` long tensors of sphere indices (``kin.sphere_links`` order)
     """
     kin = kin or ArmKinematics(robot, dtype=torch.float64)
     depth = link_joint_depths(kin)
-    ready = torch.as_tensor(robot.ready_q, dtype=kin.dtype)[None]
-    c = kin.points(ready)[0]                                     # (S, 3), base at the origin
     r = kin.sphere_radii
-    gap = torch.cdist(c, c) - r[:, None] - r[None, :]
-    n = c.shape[0]
-    ii, jj = [], []
-    for i in range(n):
-        for j in range(i + 1, n):
-            apart = abs(depth[kin.sphere_links[i]] - depth[kin.sphere_links[j]])
-            if apart >= min_joints and float(gap[i, j]) >= margin:
-                ii.append(i)
-                jj.append(j)
-    return torch.tensor(ii, dtype=torch.long), torch.tensor(jj, dtype=torch.long)
+    links = kin.sphere_links
+    n = len(links)
+    i, j = torch.triu_indices(n, n, 1)
+    apart = torch.tensor([abs(depth[links[a]] - depth[links[b]]) >= min_joints
+                          for a, b in zip(i.tolist(), j.tolist())], dtype=torch.bool)
+    i, j = i[apart], j[apart]
+
+    def gaps(q):
+        c = kin.points(q)                                         # (N, S, 3), base at origin
+        return (c[:, i] - c[:, j]).norm(dim=-1) - r[i] - r[j]     # (N, P)
+
+    keep = gaps(torch.as_tensor(robot.ready_q, dtype=kin.dtype)[None])[0] >= margin
+    if samples:
+        g = torch.Generator().manual_seed(seed)
+        lo = torch.as_tensor(robot.q_min, dtype=kin.dtype)
+        hi = torch.as_tensor(robot.q_max, dtype=kin.dtype)
+        u = torch.rand(samples, robot.n_joints, generator=g, dtype=kin.dtype)
+        q = lo + (hi - lo) * u
+        keep &= gaps(q).amin(0) < margin
+    return i[keep], j[keep]
 
 
 @register_cost('self_collision')
@@ -248,7 +250,8 @@ class SelfCollisionCost(_SphereTerm):
 
     def __init__(self, cfg, ctx):
         super().__init__(cfg, ctx)
-        i, j = self_collision_pairs(self.robot, self.margin, int(cfg.min_joints))
+        i, j = self_collision_pairs(self.robot, self.margin, int(cfg.min_joints),
+                                    samples=int(cfg.prune_samples))
         self.pair_i = i.to(ctx.device)
         self.pair_j = j.to(ctx.device)
         self.pair_r = self.radii[self.pair_i] + self.radii[self.pair_j]    # (P,)
@@ -375,8 +378,8 @@ def bench(world_file='wall', robot=None, repeats=5, calls=10, seed=0):
     base = (0.2 * torch.randn(1000, 20, 3, generator=g)) if desc.mobile else None
     rollout = Rollout(q, q, q, ctx.dt, base, base, None)
     parts = {
-        'sphere_fk_1000x20': lambda: obstacle.kin.points(_rows(q)),
-        'ee_fk_1000x20': lambda: obstacle.kin.forward_world(_rows(q)),
+        'sphere_fk_1000x20': lambda: obstacle.kin.points(joint_major_rows(q)),
+        'ee_fk_1000x20': lambda: obstacle.kin.forward_world(joint_major_rows(q)),
         'obstacle_distances_1000x20': lambda: obstacle.geometry.nearest_xyz(*xyz),
         'obstacle_term_1000x20': lambda: obstacle(rollout),
         'self_collision_term_1000x20': lambda: self_col(rollout),
@@ -396,8 +399,7 @@ def bench(world_file='wall', robot=None, repeats=5, calls=10, seed=0):
         planner = StormPlanner(load_config(cfg_file, 'hmppi_planner'))
         controller = EnergyController(load_config(cfg_file, 'hmppi_controller'))
         for m in (planner, controller):
-            grid = m.integrator.dt if m is planner else m._dt_grid
-            c = draft_context(desc, world, m.dtype, m.device, dt=grid)
+            c = draft_context(desc, world, m.dtype, m.device, dt=m.integrator.dt)
             for name in extra:
                 m.terms.append(ObstacleCost(ObstacleCostConfig(), c) if name == 'obstacle'
                                else SelfCollisionCost(SelfCollisionCostConfig(), c))
