@@ -215,10 +215,29 @@ def test_lockstep_rates_and_zero_order_hold():
     np.testing.assert_allclose(np.diff(single.action_times), 0.1, atol=1e-12)
     changed = np.flatnonzero(np.any(np.diff(single.series['tau'], axis=0) != 0, axis=1)) + 1
     assert np.all(changed % 100 == 0)
-    # Gains capped for the 0.1 s hold are far below the 5 ms ones.
-    assert np.all(np.asarray(single.info['gains']['kd']) <= np.asarray(rec.info['gains']['kd']))
     m = single.metrics()
     assert m['action_interval_ms'] == pytest.approx(100.0)
+
+    # single_level_1khz: eq. 1 refreshed every physics step along the 10 Hz plan.
+    fast = runner('single_level_1khz').run(goal, timeout=0.5, stop_on_reach=False)
+    assert fast.ticks == {'physics': 500, 'planner': 5, 'controller': 0}
+    np.testing.assert_allclose(np.diff(fast.action_times), 0.001, atol=1e-12)
+    assert fast.info['gains']['command_period_s'] == pytest.approx(0.001)
+
+
+@pytest.mark.parametrize('mode', ['single_level', 'single_level_1khz'])
+def test_single_level_modes_reach_a_builtin_goal(mode):
+    # The fair baselines (core/tracking.py) drive the arm as the plan says: each reaches the
+    # first built-in goal (gravity off, as in the report's comparison; seeded). Before the fix
+    # single_level reached 4 of these 10 goals and wandered 13.6 m on the way.
+    from hmppi_ros.experiments.goals import fixed_goals
+    from hmppi_ros.experiments.lockstep import LockstepRunner
+    goal = fixed_goals(10, 0)[0]
+    r = LockstepRunner('fixed', mode, overrides={'hmppi_sim': {'gravity': 0.0}}, seed=0)
+    m = r.run(goal, timeout=6.0, settle=0.0).metrics()
+    assert m['success'], m
+    assert m['time_to_goal_s'] < 4.0
+    assert m['path_length_m'] < 2.0 * m['goal_distance_m'] + 0.1
 
 
 def test_non_integer_rate_divisor_is_rejected():

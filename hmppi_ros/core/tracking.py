@@ -46,6 +46,18 @@ def held_command(reference, t0, period):
                           qd_des=np.array(qd0, dtype=float))
 
 
+def first_twist(reference):
+    """Return the base twist a reference starts with (zeros on a fixed base), ``(3,)``.
+
+    The single-level modes send it on ``cmd_vel`` for the planner period.
+
+    :param reference: :class:`~hmppi_ros.core.types.Reference`
+    """
+    if reference.base_vel is None:
+        return np.zeros(3)
+    return np.asarray(reference.base_vel[0], dtype=float).copy()
+
+
 class TrajectoryTracker:
     """Eq. 1 refreshed at every physics step along the latest reference (robot-side tracking).
 

@@ -6,12 +6,19 @@ physics, planner every ``physics_rate / planner.rate`` steps, controller every
 zero-order hold the deployed stack has. A tick's order is: apply the pushes that start now,
 plan (when due), control (when due), compute the torque, step the physics, record.
 
-Two modes, as in the report:
+Three modes (DESIGN §7):
 
 - ``hierarchical``: planner -> reference (10 Hz) -> Energy-MPPI controller (200 Hz) -> computed
   torque stable for the controller's period (:func:`make_computed_torque`).
-- ``single_level``: the planner's first action (integrated desired state) -> computed torque at
-  the planner's own rate (the report's STORM baseline), gains capped for that longer period.
+- ``single_level``: the report's STORM baseline: one torque per planner period (10 Hz), held.
+  Eq. 1 sees :func:`~hmppi_ros.core.tracking.held_command`: the plan at the state's time as the
+  desired state and the plan's mean acceleration over the hold as the feed-forward; gains
+  stable for that zero-order hold of one planner period (:func:`make_computed_torque` at
+  ``1 / planner.rate``, about 3 rad/s of bandwidth with the default margin).
+- ``single_level_1khz``: STORM as on a real Franka: the planner's reference is tracked by eq. 1
+  refreshed at every physics step (:class:`~hmppi_ros.core.tracking.TrajectoryTracker`), gains
+  for that 1 ms refresh (:func:`make_computed_torque` at the physics period, the planner's
+  ``pd_bandwidth``), the same gravity handling; no Energy-MPPI.
 
 Wall-clock compute time of every planner/controller/torque call is recorded separately from sim
 time, so the physics results are deterministic for a seed whatever the machine load.
@@ -26,8 +33,9 @@ import numpy as np
 
 from ..core.config import ConfigError, from_params, load_all, NODE_CONFIGS, robot_of, to_params
 from . import metrics
+from ..core.tracking import first_twist, held_command, TrajectoryTracker
 
-MODES = ('hierarchical', 'single_level')
+MODES = ('hierarchical', 'single_level', 'single_level_1khz')
 
 
 def merge_params(base, override):
@@ -82,7 +90,7 @@ class TrialRunner:
     """What every trial runner shares: configs, mode, seed, the robot and its hand FK.
 
     :param config: ``fixed``, ``mobile``, ``iiwa`` or a ROS parameter YAML file (the nodes')
-    :param mode: ``hierarchical`` or ``single_level``
+    :param mode: ``hierarchical``, ``single_level`` or ``single_level_1khz``
     :param overrides: ``{node_name: {param: value}}`` applied on top of the file
     :param seed: base seed
     """
@@ -156,7 +164,14 @@ class TrialRecord:
     result: dict = field(default_factory=dict)
 
     def action_compute_ms(self):
-        """Wall time to produce one torque command, ms: planner (single) or controller step."""
+        """Wall time to produce one torque command, ms.
+
+        ``single_level``: planner step + torque; ``single_level_1khz``: the tracker's torque
+        (every physics step; the planner's step is in ``planner_ms``); ``hierarchical``:
+        controller step + torque.
+        """
+        if self.mode == 'single_level_1khz':
+            return self.torque_ms
         base = self.planner_ms if self.mode == 'single_level' else self.controller_ms
         n = min(len(base), len(self.torque_ms))
         return base[:n] + self.torque_ms[:n]
@@ -229,7 +244,7 @@ class LockstepRunner(TrialRunner):
     """Run goal-reaching trials of the hierarchical stack or the single-level baseline.
 
     :param config: ``fixed``, ``mobile``, ``iiwa`` or a ROS parameter YAML file (the nodes')
-    :param mode: ``hierarchical`` or ``single_level``
+    :param mode: ``hierarchical``, ``single_level`` or ``single_level_1khz``
     :param overrides: ``{node_name: {param: value}}`` applied on top of the file
     :param seed: base seed; trial ``i`` seeds the planner with ``seed + i`` and the controller
         with ``seed + i + 10007``
@@ -297,9 +312,14 @@ class LockstepRunner(TrialRunner):
         try:
             planner = StormPlanner(self.planner_cfg)
             controller = EnergyController(self.ctrl_cfg) if self.mode == 'hierarchical' else None
+            tracker = None
             if self.mode == 'hierarchical':
                 period = self.ctrl_div * self.dt
                 law = self.make_torque_law(world, period, self.ctrl_cfg)
+            elif self.mode == 'single_level_1khz':
+                period = self.dt
+                law = self.make_torque_law(world, period, self.planner_cfg)
+                tracker = TrajectoryTracker(law)
             else:
                 period = self.plan_div * self.dt
                 law = self.make_torque_law(world, period, self.planner_cfg)
@@ -307,7 +327,7 @@ class LockstepRunner(TrialRunner):
                 # Goal-aware controller terms (task_pose) need the planner's goal (DESIGN §5).
                 controller.set_goal(goal.position, goal.orientation)
             rec = self._loop(world, planner, controller, law, goal, timeout, seed, settle,
-                             stop_on_reach, snapshot_every, snapshot_dir, on_tick,
+                             stop_on_reach, snapshot_every, snapshot_dir, on_tick, tracker,
                              {'kp': law.kp.tolist(), 'kd': law.kd.tolist(),
                               'command_period_s': period})
             rec.info['wall_s'] = time.perf_counter() - wall0
@@ -316,8 +336,12 @@ class LockstepRunner(TrialRunner):
             world.close()
 
     def _loop(self, world, planner, controller, law, goal, timeout, seed, settle,
-              stop_on_reach, snapshot_every, snapshot_dir, on_tick, gains):
-        """Tick the components on sim time; see :meth:`run`."""
+              stop_on_reach, snapshot_every, snapshot_dir, on_tick, tracker, gains):
+        """Tick the components on sim time; see :meth:`run`.
+
+        ``tracker`` (``single_level_1khz``): a :class:`TrajectoryTracker` refreshed every step.
+        """
+        hold = self.plan_div * self.dt
         goal_pos = np.asarray(goal.position, dtype=float)
         goal_quat = np.asarray(goal.orientation, dtype=float)
         goal_quat = goal_quat / np.linalg.norm(goal_quat)
@@ -363,8 +387,14 @@ class LockstepRunner(TrialRunner):
                 reference = plan.reference
                 if controller is not None:
                     controller.set_reference(reference)
+                elif tracker is not None:
+                    tracker.set_reference(reference)
+                    cmd = held_command(reference, state.time, hold)  # base twist only
+                    cmd.base_twist = first_twist(reference)
                 else:
-                    cmd = plan.command
+                    # Valid when applied (core/tracking.py), not plan.command (one period ahead).
+                    cmd = held_command(reference, state.time, hold)
+                    cmd.base_twist = first_twist(reference)
                     new_action = True
             if controller is not None and k % self.ctrl_div == 0:
                 w0, c0 = time.perf_counter(), time.thread_time()
@@ -373,7 +403,14 @@ class LockstepRunner(TrialRunner):
                 ctrl_cpu.append((time.thread_time() - c0) * 1000.0)
                 ticks['controller'] += 1
                 new_action = True
-            if new_action:
+            if tracker is not None:
+                w0 = time.perf_counter()
+                tau = tracker.torque(state.time, state.q, state.qd)
+                torque_ms.append((time.perf_counter() - w0) * 1000.0)
+                twist = (np.asarray(cmd.base_twist, dtype=float) if self.mobile
+                         else np.zeros(3))
+                action_t.append(t)
+            elif new_action:
                 w0 = time.perf_counter()
                 tau = law.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
                 torque_ms.append((time.perf_counter() - w0) * 1000.0)

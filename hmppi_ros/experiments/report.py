@@ -23,9 +23,27 @@ REPORT = {
     'hierarchical_time_to_goal_s': 47.97,
     'controller_rate_hz': 206.0,
 }
-MODE_COLORS = {'hierarchical': 'tab:blue', 'single_level': 'tab:red'}
+MODE_COLORS = {'hierarchical': 'tab:blue', 'single_level': 'tab:red',
+               'single_level_1khz': 'tab:orange'}
 MODE_LABELS = {'hierarchical': 'hierarchical (STORM 10 Hz + Energy-MPPI 200 Hz)',
-               'single_level': 'single-level STORM (10 Hz torques)'}
+               'single_level': 'single-level STORM (10 Hz torques)',
+               'single_level_1khz': 'single-level STORM, 1 kHz robot-side tracking'}
+# Report order of the modes (DESIGN §7).
+MODE_ORDER = ('single_level', 'single_level_1khz', 'hierarchical')
+# What each mode is, for report.md.
+MODE_TEXT = {
+    'hierarchical': 'STORM (10 Hz) publishes its mean rollout as the reference; Energy-MPPI '
+                    '(200 Hz) tracks it; eq. 1 + gravity with gains for the 5 ms hold.',
+    'single_level': 'the report\'s baseline: STORM alone, one torque per planner period held '
+                    'for 0.1 s; eq. 1 + gravity towards the plan at the time the torque is '
+                    'applied with the plan\'s mean acceleration over the hold as feed-forward '
+                    '(core/tracking.held_command), gains stable for the 0.1 s hold.',
+    'single_level_1khz': 'STORM as on a real Franka: STORM alone (10 Hz) publishes its '
+                         'trajectory; the robot side samples its q, qd, qdd at the current time '
+                         'and applies eq. 1 + gravity at every 1 ms physics step '
+                         '(core/tracking.TrajectoryTracker), gains for the 1 ms refresh; no '
+                         'Energy-MPPI.',
+}
 
 
 def _pyplot():
@@ -140,10 +158,10 @@ def make_summary(trials, records_by_mode=None):
     :param records_by_mode: ``{mode: [TrialRecord]}`` for pooled compute times, optional
     """
     records_by_mode = records_by_mode or {}
-    modes = [m for m in ('hierarchical', 'single_level') if any(t['mode'] == m for t in trials)]
+    modes = [m for m in MODE_ORDER if any(t['mode'] == m for t in trials)]
     out = {m: summarize_mode([t for t in trials if t['mode'] == m], records_by_mode.get(m))
            for m in modes}
-    if len(modes) == 2:
+    if 'hierarchical' in out and 'single_level' in out:
         h, s = out['hierarchical'], out['single_level']
         out['ratios_single_over_hierarchical'] = {
             'action_interval': ratio(s['action_interval_ms']['median'],

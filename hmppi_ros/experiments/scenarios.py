@@ -21,13 +21,15 @@ from . import goals as goals_mod
 from . import report as rp
 from .lockstep import load_configs
 
-MODES_ALL = ('hierarchical', 'single_level')
+MODES_ALL = ('hierarchical', 'single_level', 'single_level_1khz')
 
 # Report figures reproduced by the snapshot strips, per experiment and mode.
 FIGURES = {
     ('compare', 'hierarchical'): 'fig5 goal reaching, hierarchical MPPI',
     ('compare', 'single_level'): 'goal reaching, single-level STORM',
+    ('compare', 'single_level_1khz'): 'goal reaching, single-level STORM, 1 kHz tracking',
     ('push', 'single_level'): 'fig6 push during the motion, single-level STORM',
+    ('push', 'single_level_1khz'): 'push during the motion, single-level STORM, 1 kHz tracking',
     ('push', 'hierarchical'): 'fig7 push during the motion, hierarchical MPPI',
     ('mobile', 'hierarchical'): 'fig8/9 mobile-base goal out of reach, hierarchical MPPI',
     ('mobile', 'single_level'): 'mobile-base goal out of reach, single-level STORM',
@@ -100,14 +102,17 @@ def _push_snapshot_index(goals):
 EXPERIMENTS = {
     'compare': Experiment(
         name='compare',
-        description='single-level STORM vs hierarchical MPPI on the same fixed-base goals',
-        config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
+        description='single-level STORM (10 Hz torques and 1 kHz tracking) vs hierarchical '
+                    'MPPI on the same fixed-base goals',
+        config='fixed', modes=('single_level', 'single_level_1khz', 'hierarchical'),
+        timeout=15.0,
         make_goals=lambda seed, robot: goals_mod.fixed_goals(10, seed, robot=robot)),
     'push': Experiment(
         name='push',
         description='pushes on the hand during the motion (downward 10-60 N and lateral, '
-                    '0.2 s), both modes',
-        config='fixed', modes=('single_level', 'hierarchical'), timeout=15.0,
+                    '0.2 s), all three modes',
+        config='fixed', modes=('single_level', 'single_level_1khz', 'hierarchical'),
+        timeout=15.0,
         make_goals=_push_goals, expand=expand_pushes),
     'mobile': Experiment(
         name='mobile',
@@ -432,7 +437,7 @@ def plot_push_summary(trials, path):
     plt = rp._pyplot()
     pushed = [t for t in trials if t.get('pushes')]
     labels = sorted({(t['push_direction'], t['push_force_n']) for t in pushed})
-    modes = [m for m in ('single_level', 'hierarchical') if any(t['mode'] == m for t in pushed)]
+    modes = [m for m in rp.MODE_ORDER if any(t['mode'] == m for t in pushed)]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     x = np.arange(len(labels))
     w = 0.8 / max(len(modes), 1)
@@ -520,7 +525,7 @@ def _trial_rows(trials):
 def _write_report(out, exp, trials, summary, meta, figures, strips):
     """Write ``report.md`` for one experiment."""
     f = rp.fmt
-    modes = [m for m in ('single_level', 'hierarchical') if m in summary]
+    modes = [m for m in rp.MODE_ORDER if m in summary]
     lines = [f'# Experiment `{exp.name}`', '', exp.description + '.', '']
     lines += [f'- Command: `{meta.get("command") or "hmppi experiment " + exp.name}`',
               f'- Runner: {meta["runner"]} (sim time; physics {meta["rates_hz"].get("physics")} '
@@ -537,7 +542,8 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               f'- Machine: {_machine_text(meta["machine"])}. Wall-clock compute times are '
               'pessimistic on this shared 2-core CPU (other jobs run beside it); sim-time '
               'results are not affected.',
-              '']
+              '', '## Modes', '']
+    lines += [f'- `{m}`: {rp.MODE_TEXT[m]}' for m in modes] + ['']
     if exp.name == 'compare':
         lines += _compare_section(summary, modes, meta)
     elif exp.name == 'push':
@@ -578,8 +584,9 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               '0.25 s of sim time; time to goal = sim time from the goal\'s arrival to the '
               'start of that hold (with pushes: a hold that starts after the last push).',
               '- Per-action compute: wall time to produce one torque command: one planner '
-              'iteration (single-level) or one controller iteration (hierarchical), plus the '
-              'computed-torque law.',
+              'iteration (single_level) or one controller iteration (hierarchical), plus the '
+              'computed-torque law; single_level_1khz: the tracker\'s eq. 1 per physics step '
+              '(its planner iteration is in planner_ms_median).',
               '- Action interval: sim time between torque updates (the command period, torque '
               'held in between). Achievable interval: max(command period, compute) per action, '
               'what a real-time stack on this CPU could publish at.',
@@ -640,6 +647,8 @@ def _compare_section(summary, modes, meta):
     return ['## Report (section IV-B) vs ours', '',
             rp.md_table(['', 'report: STORM single-level', 'report: hierarchical',
                          'ours: single-level', 'ours: hierarchical'], rows), '',
+            'single_level_1khz (1 kHz robot-side tracking) is in the per-mode table below; '
+            'the ratios compare single_level (10 Hz torques) with hierarchical.', '',
             'The report ran one goal with gravity off on an RTX 3090 Ti; ours run '
             f'{"the goal file" if meta.get("goals_file") else "the built-in goals"} with '
             f'gravity {meta["rates_hz"].get("gravity_m_s2")} m/s^2, CPU only, '
