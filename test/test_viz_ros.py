@@ -32,7 +32,10 @@ def has_rollout_sample():
 
 
 def test_visualisation_topics_with_types(start_stack):
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+
+    from conftest import merged_diagnostics
     robot = load_robot('fixed')
     stack, obs = start_stack('fixed')
     obs.watch('/robot_description', String, qos=viz.QOS_LATCHED)
@@ -40,6 +43,7 @@ def test_visualisation_topics_with_types(start_stack):
                   '/hmppi_controller/desired_state'):
         obs.watch(topic, TOPICS[topic])
     obs.watch('/ee_pose', PoseStamped)
+    obs.watch('/diagnostics', DiagnosticArray, keep=200)
     wanted = [t for t in TOPICS if t != '/hmppi_planner/rollouts' or has_rollout_sample()]
     assert obs.spin_until(lambda: all(len(obs.messages[t]) >= 3 or
                                       (t == '/robot_description' and obs.messages[t])
@@ -80,6 +84,15 @@ def test_visualisation_topics_with_types(start_stack):
     n = robot.n_joints
     assert len(ds.position) == len(ds.velocity) == len(ds.effort) == n
     assert np.all(np.abs(ds.effort) <= np.asarray(robot.tau_max) + 1e-6)
+
+    # Per-cost-term shares of the planner's best sample in /diagnostics, summing to 1.
+    assert obs.spin_until(lambda: any(
+        k.startswith('cost_share_') for st in merged_diagnostics(obs.messages['/diagnostics'])
+        .values() for k in st), 30, stack)
+    plan = next(v for k, v in merged_diagnostics(obs.messages['/diagnostics']).items()
+                if k.startswith('hmppi_planner'))
+    shares = {k: v for k, v in plan.items() if k.startswith('cost_share_')}
+    assert len(shares) >= 2 and abs(sum(shares.values()) - 1.0) < 1e-3, shares
 
     if has_rollout_sample():
         ma = obs.messages['/hmppi_planner/rollouts'][-1]
