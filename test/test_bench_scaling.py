@@ -88,6 +88,7 @@ def test_scaling_tiny_grid(tmp_path, capsys):
             assert r['median_ms'] > 0 and r['p90_ms'] >= r['median_ms']
             assert r['us_per_sample_step'] == pytest.approx(1e3 * r['median_ms'] / (k * h))
             assert r['n'] == s['repeats'][part]
+            assert r['cpu_median_ms'] > 0
         assert set(entry['fit']) == {'a_ms', 'b_us_per_sample_step', 'r2', 'max_rel_error'}
     # Only the extreme planner cells: 160x the sample-steps, ~10x the time.
     p = {(r['K'], r['H']): r['median_ms'] for r in s['planner']['cpu']['rows']}

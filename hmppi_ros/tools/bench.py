@@ -133,7 +133,8 @@ def planner_stepper(num_samples=None, horizon=None, device='cpu'):
     :param horizon: H (default ``PlannerConfig().horizon``)
     :param device: torch device name
     :returns: ``(call, facts)``: ``call(i)`` runs the ``i``-th planning step and returns its
-        duration, s; ``facts`` has ``K``, ``H``, ``device`` and ``costs``
+        duration, s; ``facts`` has ``K``, ``H``, ``device``, ``costs`` and ``cpu_times``
+        (the thread CPU time of every call so far, s)
     """
     from hmppi_ros.core.config import PlannerConfig
     from hmppi_ros.core.storm import StormPlanner
@@ -146,18 +147,22 @@ def planner_stepper(num_samples=None, horizon=None, device='cpu'):
     planner = StormPlanner(cfg)
     period = 1.0 / cfg.rate
     q0 = ready_q()
+    cpu = []
 
     def call(i):
         # The state stays at the ready pose; the clock advances so the warm start shifts.
         planner.set_state(RobotState(q0.copy(), np.zeros_like(q0), time=i * period))
         _sync(device)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         planner.optimize()
         _sync(device)
-        return time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        cpu.append(time.thread_time() - c0)
+        return dt
 
     return call, {'K': cfg.num_samples, 'H': cfg.horizon, 'device': device,
-                  'costs': [t.name for t in planner.terms]}
+                  'costs': [t.name for t in planner.terms], 'cpu_times': cpu}
 
 
 def timed(stepper, repeats, warmup):
@@ -228,20 +233,23 @@ def controller_stepper(num_samples=None, horizon=None, device='cpu'):
     ctrl.set_reference(ref)
     period = 1.0 / cfg.rate
     state = {'q': ref.q[0] + 0.01, 'qd': np.zeros_like(ref.q[0])}
+    cpu = []
 
     def call(i):
         st = RobotState(state['q'], state['qd'], time=i * period)
         _sync(device)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         cmd = ctrl.step(st)
         _sync(device)
         dt = time.perf_counter() - t0
+        cpu.append(time.thread_time() - c0)
         state['qd'] = state['qd'] + cmd.qdd * period
         state['q'] = state['q'] + state['qd'] * period
         return dt
 
     return call, {'K': cfg.num_samples, 'H': cfg.horizon, 'device': device,
-                  'costs': [t.name for t in ctrl.terms]}
+                  'costs': [t.name for t in ctrl.terms], 'cpu_times': cpu}
 
 
 def bench_controller(repeats, warmup, num_samples=None, horizon=None, device='cpu'):
@@ -402,6 +410,10 @@ def run(repeats=30, warmup=5, threads=1):
         'pytorch_mppi_version': facts['peer'].get('version'),
         'dtype': 'float32',
         'costs': {n: facts[n].get('costs') for n in ('planner', 'controller')},
+        # Thread CPU time of the timed calls: on a loaded machine the wall medians above grow
+        # with the load, these much less.
+        'cpu_median_ms': {n: summary(facts[n].get('cpu_times', [])[-counts[n]:]
+                                     if counts[n] else [])['median'] for n in facts},
     })
     result.update(machine())
     if errors:
@@ -518,11 +530,15 @@ def scaling_grid(make, ks, hs, repeats, warmup, device):
     :param repeats: timed calls per cell
     :param warmup: untimed calls per cell
     :param device: torch device name
-    :returns: list of ``{'K', 'H', 'median_ms', 'p90_ms', 'n', 'us_per_sample_step'}``
+    :returns: list of ``{'K', 'H', 'median_ms', 'p90_ms', 'cpu_median_ms', 'n',
+        'us_per_sample_step'}``; ``cpu_median_ms`` is the thread's CPU time (on a loaded
+        machine it stays near the idle figure while the wall time grows)
     """
     cells = [(int(k), int(h)) for h in hs for k in ks]
-    calls = {c: make(c[0], c[1], device)[0] for c in cells}
+    made = {c: make(c[0], c[1], device) for c in cells}
+    calls = {c: made[c][0] for c in cells}
     times = {c: [] for c in cells}
+    cpu = {c: [] for c in cells}
     for i in range(warmup):
         for c in cells:
             calls[c](i)
@@ -530,10 +546,12 @@ def scaling_grid(make, ks, hs, repeats, warmup, device):
         for c in cells:
             calls[c](2 * i)
             times[c].append(calls[c](2 * i + 1))
+            cpu[c].append(made[c][1]['cpu_times'][-1])
     rows = []
     for k, h in cells:
         s = summary(times[(k, h)])
         rows.append({'K': k, 'H': h, 'median_ms': s['median'], 'p90_ms': s['p90'],
+                     'cpu_median_ms': summary(cpu[(k, h)])['median'],
                      'n': len(times[(k, h)]),
                      'us_per_sample_step': 1e3 * s['median'] / (k * h)})
     return rows
@@ -595,7 +613,7 @@ def _grid_table(title, rows, fit):
     cell = {(r['K'], r['H']): r for r in rows}
     corner = 'K \\ H'
     lines = [title, f'{corner:>8s}' + ''.join(f'{h:>10d}' for h in hs)
-             + '   (median ms; us per sample-step in brackets)']
+             + '   (median wall ms; us per sample-step, then CPU ms, in brackets)']
     for k in ks:
         line = f'{k:>8d}'
         for h in hs:
@@ -603,6 +621,8 @@ def _grid_table(title, rows, fit):
             line += f"{r['median_ms']:>10.3f}" if r else f"{'-':>10s}"
         line += '   [' + ' '.join(f"{cell[(k, h)]['us_per_sample_step']:.3f}" for h in hs
                                if (k, h) in cell) + ']'
+        line += ' [' + ' '.join(f"{cell[(k, h)]['cpu_median_ms']:.3f}" for h in hs
+                                if (k, h) in cell) + ']'
         lines.append(line)
     if fit['a_ms'] is not None:
         lines.append(f"fit ms = a + b*K*H: a = {fit['a_ms']:.3f} ms, "
@@ -656,13 +676,14 @@ def table(result):
     lines = [f"torch {result['torch_version']}, {result['threads']} thread(s), "
              f"{result['cpu']} ({result['cpu_count']} CPUs), float32",
              f"{'workload':42s} {'K':>5s} {'H':>3s} {'n':>5s} {'median ms':>10s} "
-             f"{'p90 ms':>9s}"]
+             f"{'p90 ms':>9s} {'cpu ms':>9s}"]
+    cpu = result.get('cpu_median_ms', {})
     for key, label, name in rows:
         r = result[key]
         lines.append(f"{label:42s} {str(result['K'].get(name) or '-'):>5s} "
                      f"{str(result['H'].get(name) or '-'):>3s} "
                      f"{result['repeats'].get(name, 0):5d} {fmt(r['median']):>10s} "
-                     f"{fmt(r['p90']):>9s}")
+                     f"{fmt(r['p90']):>9s} {fmt(cpu.get(name)):>9s}")
     sp = result['speedup']
     if sp['planner_vs_peer']:
         lines.append(f"planner vs peer: {sp['planner_vs_peer']:.1f}x faster (median)")
