@@ -364,3 +364,74 @@ def test_self_collision_cost_zero_at_ready_positive_when_folded():
     assert torch.all(cost[0] == 0.0)
     assert float(term.gaps(rollout_of(q))[1, 0].min()) < 0.0
     assert torch.all(cost[1] > 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The shipped worlds (worlds/*.yaml): valid, the robot starts clear, every built-in goal's
+# straight path is blocked, and the hand fits at the goal.
+
+SHIPPED = sorted(p.stem for p in (ROOT / 'worlds').glob('*.yaml'))
+MARGIN = 0.05      # the obstacle term's default margin, m
+
+
+def hand_spheres(robot):
+    """End-effector spheres: centres ``(E, 3)`` in the ee frame and radii ``(E,)``."""
+    spheres = [s for s in robot.collision_spheres if s.link == robot.ee_link]
+    return (torch.tensor([s.center for s in spheres], dtype=torch.float64),
+            torch.tensor([s.radius for s in spheres], dtype=torch.float64))
+
+
+def quat_matrix(q):
+    x, y, z, w = (v / math.sqrt(sum(c * c for c in q)) for v in q)
+    return torch.tensor([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]],
+                        dtype=torch.float64)
+
+
+def start_hand(robot):
+    """The hand position at the ready pose (base at the origin), via pytorch-kinematics."""
+    kin = ArmKinematics(robot, dtype=torch.float64)
+    p, _ = kin.forward_reference(torch.as_tensor(robot.ready_q, dtype=torch.float64)[None])
+    return p[0] + torch.as_tensor(robot.arm_mount, dtype=torch.float64)
+
+
+def test_every_kind_of_world_is_shipped():
+    assert {'wall', 'shelf', 'table', 'mobile_wall', 'mobile_table'} <= set(SHIPPED)
+    kinds = {load_world(ROOT / 'worlds' / f'{n}.yaml').robot for n in SHIPPED}
+    assert {'fixed', 'mobile'} <= kinds
+
+
+@pytest.mark.parametrize('name', SHIPPED)
+def test_shipped_world_starts_clear_and_blocks_every_goal(name):
+    world = load_world(ROOT / 'worlds' / f'{name}.yaml')
+    robot = load_robot(world.robot)
+    assert world.description and len(world.goals) >= 5
+    geo = WorldGeometry(world.forbidden(), torch.float64)
+    # the ready pose at the start is clear by more than the margin (every sphere)
+    centres, radii = ready_spheres(robot, [0.0, 0.0, 0.0] if robot.mobile else None)
+    assert float(geo.sphere_clearances(centres, radii).min()) > MARGIN
+    local, r_hand = hand_spheres(robot)
+    start = start_hand(robot)
+    t = torch.linspace(0.0, 1.0, 201, dtype=torch.float64)[:, None]
+    from hmppi_ros.experiments.goals import parse_goals
+    goals = parse_goals(list(world.goals), f'{name}.yaml')   # the goal-file format
+    for g in goals:
+        rot = quat_matrix(g.orientation)
+        goal = torch.tensor(g.position, dtype=torch.float64)
+        at_goal = goal + local @ rot.T                          # hand spheres at the goal
+        assert float(geo.sphere_clearances(at_goal, r_hand).min()) > MARGIN, g.name
+        # the hand carried along the straight line (in the goal's orientation) hits something
+        line = start + t * (goal - start)                       # (T, 3)
+        hand = line[:, None, :] + (local @ rot.T)[None]         # (T, E, 3)
+        blocked = float(geo.sphere_clearances(hand, r_hand).min()) < 0.0
+        if robot.mobile:
+            # or the base, driven straight at the goal, runs into it
+            base_local = torch.tensor([s.center for s in robot.base.collision_spheres],
+                                      dtype=torch.float64)
+            base_r = torch.tensor([s.radius for s in robot.base.collision_spheres],
+                                  dtype=torch.float64)
+            xy = torch.cat([goal[:2], torch.zeros(1, dtype=torch.float64)])
+            base = (t * xy)[:, None, :] + base_local[None]
+            blocked |= float(geo.sphere_clearances(base, base_r).min()) < 0.0
+        assert blocked, f'{name}: the straight path to {g.name} is free'
