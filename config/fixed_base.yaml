@@ -9,7 +9,9 @@ hmppi_sim:
     joint_damping: 0.0        # PyBullet joint damping
     link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
     ee_pose_rate: 100.0       # Hz
-    command_timeout: 0.05     # s, hold the arm when commands stop
+    command_timeout: 0.05     # s, hold the arm when commands stop; at least 1.5 measured
+                              # command intervals (single_level at 10 Hz: 0.15 s)
+    track_reference: false    # true with hmppi_planner mode single_level_1khz (the sim tracks)
     max_push_force: 200.0     # N
     max_push_duration: 5.0    # s
     push:                     # link: empty = the robot's end effector
@@ -21,7 +23,8 @@ hmppi_planner:
   ros__parameters:
     use_sim_time: true
     robot: fixed
-    mode: hierarchical        # or single_level (the report's STORM baseline)
+    mode: hierarchical        # or single_level (the report's STORM baseline, no controller)
+                              # or single_level_1khz (+ hmppi_sim track_reference: true)
     rate: 10.0                # Hz
     num_samples: 1000         # K
     horizon: 20               # H

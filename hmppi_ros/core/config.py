@@ -231,8 +231,14 @@ class SimConfig:
     real_time: bool = param(True, 'pace stepping to the wall clock (node only)')
     sched_fifo: bool = param(True, 'try SCHED_FIFO real-time priority for the sim process')
     ee_pose_rate: float = param(100.0, 'ee_pose and odom publish rate', 'Hz', lo=1.0, hi=1000.0)
-    command_timeout: float = param(0.05, 'hold the arm when no valid torque for this long', 's',
-                                   lo=0.001, hi=10.0)
+    command_timeout: float = param(0.05, 'hold the arm when no valid torque for this long (at '
+                                   'least 1.5 times the measured command interval: a 10 Hz '
+                                   'single-level planner gets 0.15 s)', 's', lo=0.001, hi=10.0)
+    track_reference: bool = param(False, 'single_level_1khz: track reference_trajectory with '
+                                  'eq. 1 + gravity at every physics step (no torque commands)')
+    track_bandwidth: float = param(20.0, 'single_level_1khz: acceleration-space PD bandwidth '
+                                   'of the tracking (match hmppi_planner pd_bandwidth)', 'rad/s',
+                                   lo=0.0, hi=1000.0)
     hold_damping: float = param(2.0, 'joint damping used while holding', 'N*m*s/rad', lo=0.0)
     max_push_force: float = param(200.0, 'largest accepted push force', 'N', lo=0.0)
     max_push_duration: float = param(5.0, 'longest accepted push', 's', lo=0.0)
@@ -250,8 +256,9 @@ class PlannerConfig:
     robot: str = param('fixed', 'robot description: a name in config/robots (fixed, mobile, '
                        'iiwa, ...) or a path to a description YAML')
     mode: str = param('hierarchical', 'hierarchical: publish a reference; single_level: publish '
-                      'torques itself (the report STORM baseline)',
-                      choices=('hierarchical', 'single_level'))
+                      'torques itself (the report STORM baseline); single_level_1khz: publish a '
+                      'reference the sim tracks at 1 kHz (hmppi_sim track_reference)',
+                      choices=('hierarchical', 'single_level', 'single_level_1khz'))
     rate: float = param(10.0, 'planning rate', 'Hz', lo=0.1, hi=1000.0)
     num_samples: int = param(1000, 'K, rollouts per step', lo=4, hi=100000)
     horizon: int = param(20, 'H, steps per rollout', lo=2, hi=200)

@@ -51,7 +51,7 @@ class RosRunner(TrialRunner):
     """Goal-reaching trials over the ROS stack; same interface as :class:`LockstepRunner`.
 
     :param config: ``fixed``, ``mobile``, ``iiwa`` or a ROS parameter YAML file
-    :param mode: ``hierarchical`` or ``single_level``
+    :param mode: ``hierarchical``, ``single_level`` or ``single_level_1khz``
     :param overrides: ``{node_name: {param: value}}``
     :param seed: base seed
     :param log_dir: folder for the node logs (default: a temporary folder)
@@ -91,6 +91,13 @@ class RosRunner(TrialRunner):
             # The planner's torques come every 1/rate s: the sim must hold them that long
             # (its command_timeout otherwise switches to holding after 50 ms), as run.sh does.
             sim['command_timeout'] = max(sim['command_timeout'], 2.5 / self.planner_cfg.rate)
+        elif self.mode == 'single_level_1khz':
+            # The sim tracks the planner's reference itself at every step (no controller), with
+            # the planner's bandwidth as the lock-step runner uses; references come at 10 Hz.
+            sim.update({'track_reference': True,
+                        'track_bandwidth': float(self.planner_cfg.pd_bandwidth),
+                        'command_timeout': max(sim['command_timeout'],
+                                               2.5 / self.planner_cfg.rate)})
         planner = to_params(self.planner_cfg)
         pos, quat = self.start_pose
         planner.update({'mode': self.mode, 'seed': seed, 'goal_position': pos.tolist(),
@@ -360,8 +367,8 @@ class _Trial:
                 'diagnostics': last}
         sim_time = float(series['t'][-1])
         ticks = {'physics': int(round(sim_time / r.dt)),
-                 'planner': (self.references - first_refs if r.mode == 'hierarchical'
-                             else len(cmds)),
+                 'planner': (len(cmds) if r.mode == 'single_level'
+                             else self.references - first_refs),
                  'controller': len(cmds) if r.mode == 'hierarchical' else 0}
         return TrialRecord(
             mode=r.mode, goal=self.goal, seed=r.seed, dt=float(np.median(np.diff(series['t'])))

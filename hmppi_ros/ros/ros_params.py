@@ -25,7 +25,11 @@ def descriptor(spec, read_only=False):
     :param spec: :class:`~hmppi_ros.core.config.ParamSpec`
     :param read_only: refuse changes after declaration
     """
-    d = ParameterDescriptor(description=spec.describe(), read_only=read_only)
+    # A robot-derived list (default [], filled from the description) would be typed BYTE_ARRAY
+    # by rclpy, which then refuses a double array override: leave its type open; our check_value
+    # and validate do the typing.
+    d = ParameterDescriptor(description=spec.describe(), read_only=read_only,
+                            dynamic_typing=bool(spec.kind is list and spec.from_robot))
     d.additional_constraints = _constraints(spec)
     # ROS ranges need both ends; scalar fields with both bounds get one so that tools show it
     # and rclpy enforces it too. Open-ended bounds are enforced by our on-set callback.

@@ -9,14 +9,26 @@ instead of bursting for ever (the real-time factor in ``/diagnostics`` shows it)
 Commands follow the ros2_control effort convention: the latest torque vector is held (zero-order
 hold) every step until a newer one arrives; after ``command_timeout`` of sim time without one the
 arm holds itself (gravity compensation plus ``hold_damping``) and the base stops. The switch is
-logged once each way and shown in ``/diagnostics`` (level WARN while holding). Malformed commands
+logged once each way and shown in ``/diagnostics`` (level WARN while holding). The timeout that
+applies is ``max(command_timeout, 1.5 x the median of the last command intervals)`` (capped at
+:data:`MAX_AUTO_TIMEOUT_S`), so it follows the mode by itself: 200 Hz controller commands keep
+``command_timeout``, 10 Hz single-level planner torques get 0.15 s (the very first planner
+period, before an interval is known, still uses ``command_timeout``). Malformed commands
 (wrong length, non-finite) are dropped; torques beyond the robot's limits are clipped; both are
 counted in ``/diagnostics``.
+
+With ``track_reference`` (mode ``single_level_1khz``, STORM as on a real Franka) the node takes
+no torque commands: it tracks the newest ``reference_trajectory`` itself with eq. 1 + gravity at
+every physics step (:class:`~hmppi_ros.core.tracking.TrajectoryTracker` on the world's own
+dynamics model, acceleration-space gains of ``track_bandwidth`` for the 1 ms refresh, as the
+lock-step runner does). It tracks along the whole newest plan, as the arm's own controller
+would, and holds the arm once that plan has ended for longer than the timeout.
 
 Every robot fact (joint names on ``joint_states``, torque limits, the default pushed link: the
 end effector) comes from the robot description that ``robot`` names.
 """
 
+from collections import deque
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,13 +40,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
 from . import msgs
 from . import validation
 from . import viz
-from ..core.config import SimConfig
+from ..core.computed_torque import make_computed_torque
+from ..core.config import PlannerConfig, SimConfig
 from ..core.description import load_robot
+from ..core.tracking import first_twist, TrajectoryTracker
 from .ros_params import declare_config
 
 # Catch-up policy after a late tick: at most this many steps back to back before serving
@@ -48,6 +63,11 @@ SCHED_PRIORITY = 50
 # every joint stops with the same 0.1 s time constant (rate * dt = 0.01, far from unstable).
 # Without it an arm moving at 0.26 m/s coasted 21 cm after its controller died.
 HOLD_BRAKE_RATE = 10.0  # 1/s
+# Command timeout that follows the command rate: at least this many median command intervals
+# (last COMMAND_WINDOW intervals), never more than MAX_AUTO_TIMEOUT_S.
+INTERVAL_FACTOR = 1.5
+COMMAND_WINDOW = 5
+MAX_AUTO_TIMEOUT_S = 1.0
 
 LIVE = ('command_timeout', 'hold_damping', 'max_push_force', 'max_push_duration',
         'push.link', 'push.force', 'push.torque', 'push.duration')
@@ -57,7 +77,9 @@ def hold_torque(world, damping, brake_rate=HOLD_BRAKE_RATE):
     """Return the holding torque ``C qd + g - M (brake_rate qd) - damping qd`` of a world.
 
     Gravity compensation plus joint damping, part of it scaled by the mass matrix (see
-    :data:`HOLD_BRAKE_RATE`). One inverse-dynamics call (``M qdd + C qd + g`` with
+    :data:`HOLD_BRAKE_RATE`); the plain damping is capped per joint by
+    :meth:`~hmppi_ros.sim.world.World.stable_damping` (2 N*m*s/rad at 1 kHz spins the iiwa's
+    light flange up). One inverse-dynamics call (``M qdd + C qd + g`` with
     ``qdd = -brake_rate qd``), about 2 us; :meth:`World.step` clips it to the torque limits.
 
     :param world: :class:`~hmppi_ros.sim.world.World`
@@ -66,7 +88,7 @@ def hold_torque(world, damping, brake_rate=HOLD_BRAKE_RATE):
     """
     q, qd = world.joint_state()
     return (world.dynamics_model().inverse_dynamics(q, qd, -brake_rate * qd)
-            - float(damping) * qd)
+            - world.stable_damping(damping, q) * qd)
 
 
 class SimNode(Node):
@@ -90,6 +112,9 @@ class SimNode(Node):
         self.tau_time = -1.0
         self.twist = np.zeros(3)
         self.twist_time = -1.0
+        self.cmd_intervals = deque(maxlen=COMMAND_WINDOW)
+        self.tracker = None
+        self.ref_end = None         # published sim time the tracked reference ends
         self.holding = True
         self.hold_events = 0
         self.hold_start = 0.0       # published sim time the current/last hold began
@@ -109,9 +134,21 @@ class SimNode(Node):
         self.pub_odom = (self.create_publisher(Odometry, 'odom', bn.QOS_STREAM)
                          if self.mobile else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
-        self.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                 self.on_command, bn.QOS_SENSOR)
-        if self.mobile:
+        if self.cfg.track_reference:
+            gains = PlannerConfig(robot=self.cfg.robot, pd_space='acceleration',
+                                  pd_bandwidth=self.cfg.track_bandwidth)
+            self.tracker = TrajectoryTracker(make_computed_torque(self.world.dynamics_model(),
+                                                                  gains, self.dt))
+            self.create_subscription(JointTrajectory, 'reference_trajectory', self.on_reference,
+                                     bn.QOS_STREAM)
+            self.get_logger().info(
+                'track_reference: eq. 1 + gravity along reference_trajectory every step, kp '
+                f'{np.round(self.tracker.law.kp, 1).tolist()}, kd '
+                f'{np.round(self.tracker.law.kd, 1).tolist()} (no torque commands)')
+        else:
+            self.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                     self.on_command, bn.QOS_SENSOR)
+        if self.mobile and not self.cfg.track_reference:
             self.create_subscription(Twist, 'cmd_vel', self.on_twist, bn.QOS_SENSOR)
         self.create_subscription(WrenchStamped, '~/apply_wrench', self.on_wrench,
                                  bn.QOS_RELIABLE)
@@ -156,8 +193,18 @@ class SimNode(Node):
     def step_once(self):
         """Apply the held command (or hold), step the world once, publish the state."""
         t = self.world.time
-        if self.tau is not None and t - self.tau_time <= self.cfg.command_timeout:
+        timeout = self.command_timeout()
+        if self.tracker is not None:
+            # Robot-side tracking runs on along the whole plan (as on a real arm): hold only
+            # once the newest reference has ended for longer than the timeout.
+            fresh = self.ref_end is not None and self.sim_time() <= self.ref_end + timeout
+        else:
+            fresh = self.tau is not None and t - self.tau_time <= timeout
+        if fresh:
             tau = self.tau
+            if self.tracker is not None:
+                q, qd = self.world.joint_state()
+                tau = self.tracker.torque(self.sim_time(), q, qd)
             if self.holding:
                 self._hold_changed(False)
         else:
@@ -167,12 +214,45 @@ class SimNode(Node):
                 self._hold_changed(True)
         twist = None
         if self.mobile:
-            fresh = t - self.twist_time <= self.cfg.command_timeout
+            fresh = t - self.twist_time <= timeout
             twist = self.twist if fresh else np.zeros(3)
         self.world.step(tau, twist)
         self.state = self.world.state()
         self.steps += 1
         self.publish_state()
+
+    def command_timeout(self):
+        """Return the timeout in force, s: ``command_timeout`` or 1.5 command intervals."""
+        if not self.cmd_intervals:
+            return self.cfg.command_timeout
+        auto = INTERVAL_FACTOR * float(np.median(self.cmd_intervals))
+        return max(self.cfg.command_timeout, min(auto, MAX_AUTO_TIMEOUT_S))
+
+    def _command_arrived(self):
+        """Note the arrival time of an accepted command (or reference), world time."""
+        t = self.world.time
+        if self.tau_time >= 0.0 and t > self.tau_time:
+            self.cmd_intervals.append(t - self.tau_time)
+        self.tau_time = t
+        self.last_cmd_sim = self.sim_time()
+        self.win_cmds.tick()
+
+    def on_reference(self, msg):
+        """Track a new reference (``track_reference``); malformed ones are dropped."""
+        try:
+            ref = msgs.trajectory_to_reference(msg, self.joints,
+                                               list(self.robot.base_joint_names))
+        except ValueError as exc:
+            self.dropped_cmds += 1
+            self._warn_throttled(f'dropped reference_trajectory: {exc}')
+            return
+        self.tracker.set_reference(ref)
+        self.ref_end = float(ref.times[-1])
+        self.tau = np.zeros(self.robot.n_joints)   # marks "a command is in force"
+        self._command_arrived()
+        if self.mobile:
+            self.twist = first_twist(ref)
+            self.twist_time = self.world.time
 
     def hold_torque(self):
         """Return the torque that holds the arm now (see :func:`hold_torque`)."""
@@ -189,7 +269,7 @@ class SimNode(Node):
             self.hold_events += 1
             self.hold_start = now
             self.get_logger().warn(
-                f'no valid torque command for {1e3 * self.cfg.command_timeout:.0f} ms (last at '
+                f'no valid torque command for {1e3 * self.command_timeout():.0f} ms (last at '
                 f't = {self.last_cmd_sim:.3f} s): holding the arm (gravity compensation, '
                 f'damping {self.cfg.hold_damping:g} N*m*s/rad, braking at {HOLD_BRAKE_RATE:g}/s)'
                 + (', base stopped' if self.mobile else ''))
@@ -268,9 +348,7 @@ class SimNode(Node):
             self._warn_throttled(f'torque command beyond the torque limits on joint(s) '
                                  f'{over.tolist()}: clipped to +-{self.tau_max[over - 1]} N*m')
         self.tau = tau
-        self.tau_time = self.world.time
-        self.last_cmd_sim = self.sim_time()
-        self.win_cmds.tick()
+        self._command_arrived()
 
     def _warn_throttled(self, text):
         """Log ``text`` at most once a second per kind of fault (:func:`reason_key`).
@@ -371,6 +449,10 @@ class SimNode(Node):
         self.tau = None
         self.twist = np.zeros(3)
         self.tau_time = self.twist_time = -1.0
+        self.cmd_intervals.clear()
+        if self.tracker is not None:
+            self.tracker.set_reference(None)
+            self.ref_end = None
         self.state = self.world.state()
         self.publish_state()
         response.success = True
@@ -399,7 +481,8 @@ class SimNode(Node):
             'hold_events': self.hold_events,
             'last_hold_start_s': self.hold_start if self.hold_events else -1.0,
             'last_command_s': -1.0 if self.last_cmd_sim is None else self.last_cmd_sim,
-            'command_timeout_s': self.cfg.command_timeout,
+            'command_timeout_s': self.command_timeout(),
+            'tracking_reference': self.tracker is not None,
             'dropped_commands': self.dropped_cmds,
             'clipped_commands': self.clipped_cmds,
             'clipped_steps': clip_steps,
