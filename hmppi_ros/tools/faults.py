@@ -551,7 +551,7 @@ def _reference_msg(robot, stamp, n=3):
     return msg
 
 
-def bad_inputs(probe, goal_ok=None, unreachable=None):
+def bad_inputs(probe, goal_ok=None, unreachable=None, out=None):
     """Feed bad goals, commands, references, joint states, pushes and parameter sets.
 
     The stack must run all three nodes (fixed base). Each row says what was sent and what the
@@ -563,6 +563,7 @@ def bad_inputs(probe, goal_ok=None, unreachable=None):
         ready posture)
     :param unreachable: a goal beyond the arm's reach (default: 1.6 reaches in front of the
         shoulder)
+    :param out: optional stream: each row is printed as soon as it is known
     :returns: ``[{input, produced, ok}]``
     """
     from rclpy.parameter import Parameter
@@ -589,6 +590,9 @@ def bad_inputs(probe, goal_ok=None, unreachable=None):
     def row(what, produced, ok):
         alive = not stack.dead()
         rows.append({'input': what, 'produced': produced, 'ok': bool(ok and alive)})
+        if out is not None:
+            print_rows(rows[-1:], out)
+            out.flush()
 
     def logged(name, text, after, timeout=15.0):
         box = []
@@ -598,6 +602,21 @@ def bad_inputs(probe, goal_ok=None, unreachable=None):
             return bool(box)
         probe.wait(seen, timeout)
         return box[0][1] if box else None
+
+    def published_until_logged(pub, msg, name, text, after, expect=None, every=0.5,
+                               timeout=15.0):
+        # Resend until the node logs it: its warnings are rate-limited per kind of fault.
+        box, last = [], [-math.inf]
+
+        def seen():
+            if time.monotonic() - last[0] > every:
+                pub.publish(msg)
+                last[0] = time.monotonic()
+            box[:] = [ln for _, ln in log_events(stack, name, text, after)
+                      if expect is None or expect in ln]
+            return bool(box)
+        probe.wait(seen, timeout)
+        return box[0] if box else None
 
     def counter(name, key, start, timeout=15.0, resend=None):
         box = {}
@@ -710,19 +729,21 @@ def bad_inputs(probe, goal_ok=None, unreachable=None):
     nan_ref.points[1].positions[min(2, n - 1)] = math.nan
     back = _reference_msg(robot, now)
     back.points[2].time_from_start = back.points[1].time_from_start
+    # A new publisher reaches nobody until discovery matched it (seconds on a loaded machine).
+    probe.wait(lambda: pub_ref.get_subscription_count() > 0, 20.0)
     for what, msg, expect in ((f'reference_trajectory lacking {robot.joints[-1]}', missing,
                                'lacks'),
                               ('reference_trajectory with a NaN knot', nan_ref, 'non-finite'),
                               ('reference_trajectory with non-increasing times', back,
                                'must increase')):
         t0 = time.time()
-        pub_ref.publish(msg)
-        line = logged('controller', 'dropped reference_trajectory', t0)
+        line = published_until_logged(pub_ref, msg, 'controller',
+                                      'dropped reference_trajectory', t0, expect)
         row(what, f'controller: "{line}"', line is not None and expect in line)
     t0 = time.time()
-    n0 = (probe.diag('controller') or {}).get('ignored_out_of_order', 0)
-    pub_ref.publish(_reference_msg(robot, max(probe.sim_now() - 2.0, 0.001)))
-    line = logged('controller', 'ignored reference_trajectory', t0)
+    line = published_until_logged(
+        pub_ref, _reference_msg(robot, max(probe.sim_now() - 2.0, 0.001)), 'controller',
+        'ignored reference_trajectory', t0)
     row('reference_trajectory stamped 2 s before the last accepted', f'controller: "{line}"',
         line is not None)
 
@@ -807,11 +828,14 @@ def bad_inputs(probe, goal_ok=None, unreachable=None):
     # ---- and the stack still works: a good goal is reached
     t0 = time.time()
     probe.send_goal(goal_ok)
-    probe.until_goal(goal_ok)
-    d = probe.until_reached(timeout=90.0, after=t0)
-    row(f'(then a good goal {list(goal_ok)})',
-        f'goal reached in {d.get("time_to_goal_s", -1):.2f} s sim; all nodes alive',
-        d.get('goal_reached') is True)
+    try:
+        probe.until_goal(goal_ok)
+        d = probe.until_reached(timeout=90.0, after=t0)
+        row(f'(then a good goal {list(goal_ok)})',
+            f'goal reached in {d.get("time_to_goal_s", -1):.2f} s sim; all nodes alive',
+            d.get('goal_reached') is True)
+    except TimeoutError as exc:
+        row(f'(then a good goal {list(goal_ok)})', f'NOT reached: {str(exc)[:300]}', False)
     return rows
 
 
@@ -966,9 +990,8 @@ def _scenarios(args, stack, probe, params, result):
         ok &= all(r['ok'] for r in rows)
     probe.up()
     if 'inputs' not in args.skip:
-        rows = bad_inputs(probe)
         print('== bad input to the running stack')
-        print_rows(rows)
+        rows = bad_inputs(probe, out=sys.stdout)
         result['inputs'] = rows
         ok &= all(r['ok'] for r in rows)
     configured, ready = two_goals(params)
