@@ -2,8 +2,13 @@
 
 Each cycle plans from the newest ``joint_states`` (+ ``odom``) and publishes the mean rollout
 on ``reference_trajectory``. In ``mode: single_level`` (the report's STORM baseline) it sends
-the first action as computed torques on ``effort_controller/commands`` (and ``cmd_vel``)
-itself, at its own rate, and no controller should run.
+computed torques on ``effort_controller/commands`` (and ``cmd_vel``) itself, one per cycle, held
+by the sim for the planner period, and no controller should run: eq. 1 + gravity towards
+:func:`~hmppi_ros.core.tracking.held_command` (the plan at the state's time, the plan's mean
+acceleration over the hold as feed-forward), gains stable for that hold
+(:func:`make_computed_torque` at ``1 / rate``). In ``mode: single_level_1khz`` it publishes the
+reference as in the hierarchy, with no controller: the sim tracks it itself at every physics
+step (``hmppi_sim`` ``track_reference``).
 
 "Reached" is DESIGN §3's rule: position error < ``goal_tolerance`` and orientation error
 < ``goal_orientation_tolerance`` held for 0.25 s of sim time. The error comes from ``ee_pose``
