@@ -166,3 +166,50 @@ def test_monitor_rejects_a_bad_interval(client):
         CollisionMonitor(obs, 0, clearance_every=0)
     with pytest.raises(TypeError, match='expected an ObstacleWorld'):
         Obstacles({'obstacles': []}, client)
+
+
+def test_obstacle_term_clearances_match_pybullet(client):
+    """The cost term's sphere clearances against PyBullet: the description's spheres placed on
+    PyBullet's own link frames, measured to the obstacle bodies with getClosestPoints."""
+    from hmppi_ros.core.costs import Rollout
+    from hmppi_ros.core.obstacle_cost_draft import (draft_context, ObstacleCost,
+                                                    ObstacleCostConfig)
+    robot = load_robot('fixed')
+    block = {'name': 'block', 'type': 'box', 'position': [0.33, -0.02, 0.37],
+             'size': [0.2, 0.2, 0.2], 'yaw': 0.3}                  # just under the hand
+    world = parse_world({'obstacles': SCENE['obstacles'] + [block]})
+    obs = Obstacles(world, client, visual=False)
+    arm = pb.loadURDF(robot.urdf_path().as_posix(), useFixedBase=True, physicsClientId=client)
+    info = [pb.getJointInfo(arm, j, physicsClientId=client)
+            for j in range(pb.getNumJoints(arm, physicsClientId=client))]
+    index = {i[12].decode(): i[0] for i in info}          # child link name -> index
+    joint = {i[1].decode(): i[0] for i in info}
+    term = ObstacleCost(ObstacleCostConfig(), draft_context(robot, world, torch.float64,
+                                                            horizon=1))
+    spheres = [s for s in robot.collision_spheres if s.link != robot.base_link]
+    assert len(spheres) == term.radii.shape[0]
+    rng = np.random.default_rng(4)
+    nearest = []
+    for _ in range(3):
+        q = np.asarray(robot.ready_q) + rng.uniform(-0.6, 0.6, 7)
+        for name, v in list(zip(robot.joints, q)) + list(robot.held_joints.items()):
+            pb.resetJointState(arm, joint[name], v, physicsClientId=client)
+        ours = term.clearances(Rollout(*(torch.as_tensor(q).view(1, 1, 7),) * 3,
+                                       torch.zeros(1, dtype=torch.float64)))[0, 0]
+        theirs = []
+        for s in spheres:
+            state = pb.getLinkState(arm, index[s.link], computeForwardKinematics=True,
+                                    physicsClientId=client)
+            pos, orn = np.asarray(state[4]), state[5]
+            rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+            centre = pos + rot @ np.asarray(s.center)
+            body = probe(client, s.radius)
+            pb.resetBasePositionAndOrientation(body, centre.tolist(), [0, 0, 0, 1],
+                                               physicsClientId=client)
+            theirs.append(min(h[8] for b in obs.bodies
+                              for h in pb.getClosestPoints(body, b, 5.0,
+                                                           physicsClientId=client)))
+            pb.removeBody(body, physicsClientId=client)
+        assert np.abs(np.asarray(theirs) - ours.numpy()).max() < 2e-3
+        nearest.append(float(ours.min()))
+    assert min(nearest) < 0.05          # the poses bring the arm near the block
