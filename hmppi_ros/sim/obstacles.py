@@ -128,9 +128,12 @@ class Obstacles:
 class CollisionMonitor:
     """Per-step collision statistics of one robot in a world (the trials' fields).
 
-    Call :meth:`update` after every physics step. ``getContactPoints`` is cheap; the clearance
-    query runs every ``clearance_every`` steps (and on every step in contact, where it is
-    negative anyway).
+    Call :meth:`update` after every physics step. Counting contacts is cheap (about 2 us here);
+    the clearance query is not (``getClosestPoints`` over every link and obstacle: 0.1 ms
+    within 5 cm, 0.6 ms within 0.3 m, 1.4 ms within 1 m for the six-body shelf, measured on
+    a loaded 2-core machine), so it runs every ``clearance_every`` steps and on every step in
+    contact, and only looks ``max_distance`` far: a clearance beyond that reads as ``inf``
+    (``None`` in :meth:`summary`).
 
     :param obstacles: :class:`Obstacles`
     :param robot: robot body id
@@ -138,7 +141,7 @@ class CollisionMonitor:
     :param max_distance: clearance search radius, m
     """
 
-    def __init__(self, obstacles, robot, clearance_every=10, max_distance=1.0):
+    def __init__(self, obstacles, robot, clearance_every=10, max_distance=0.3):
         if int(clearance_every) < 1:
             raise ValueError(f'clearance_every must be >= 1 (got {clearance_every!r})')
         self.obstacles = obstacles
@@ -171,7 +174,10 @@ class CollisionMonitor:
         return n
 
     def summary(self):
-        """Return ``{'collisions': steps in contact, 'min_clearance_m': m or None}``."""
+        """Return ``{'collisions': steps in contact, 'min_clearance_m': m}``.
+
+        ``min_clearance_m`` is None when nothing forbidden came within ``max_distance``.
+        """
         d = self.min_clearance_m
         return {'collisions': self.collision_steps,
                 'min_clearance_m': None if math.isinf(d) else float(d)}
