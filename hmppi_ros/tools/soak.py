@@ -518,9 +518,10 @@ class Soak:
             if now >= next_line:
                 self.say(self._progress(probe, now - t0, samples))
                 next_line += 60.0
+        t_end = time.time()
         # The rest of the fall check (every push window is known by now).
         self._check(robot, refs, probe, windows, checked_to, probe.sim_now() + 1e-9, drops)
-        result = self._summary(probe, t0, samples, goals, pushes, crashed, drops, hog)
+        result = self._summary(probe, t0, t_end, samples, goals, pushes, crashed, drops, hog)
         result['timed_out'] = timed_out
         result['sim_seconds_run'] = probe.sim_now() - sim0
         result['references'] = len(refs.starts)
@@ -567,10 +568,11 @@ class Soak:
                 f'plan {p.get("rate_hz", 0):.1f} Hz | RSS MiB {rss} | load '
                 f'{os.getloadavg()[0]:.1f}')
 
-    def _summary(self, probe, t0, samples, goals, pushes, crashed, drops, hog):
+    def _summary(self, probe, t0, t_end, samples, goals, pushes, crashed, drops, hog):
         names = {'sim': 'hmppi_sim: physics', 'planner': 'hmppi_planner: planning',
                  'controller': 'hmppi_controller: control'}
-        wall_minutes = max((time.time() - t0) / 60.0, 1e-6)
+        # The last second is loop bookkeeping, not a minute of its own.
+        wall_minutes = max((t_end - t0 - 1.0) / 60.0, 1e-6)
         series = {}
         for node, key, label in RATES + COMPUTE:
             series[label] = [(t, d.get(key)) for t, d in probe.diags.get(names[node], [])
