@@ -107,8 +107,8 @@ class _SphereTerm(CostTerm):
         :returns: ``(x, y, z)``, each ``(S, K*H)``, world, m; sample-major along ``K*H``
         """
         # ArmKinematics.points computes (S, 3, N) and returns the (N, S, 3) view of it, so
-        # this permute is free. With the base at the origin: the planar base transform is
-        # done here because points(q, base) returns (S, N, 3) at 92ab1e5 (reported).
+        # this permute is free. The planar base transform is done here, on contiguous
+        # (S, N) rows, rather than by points(q, base), which interleaves x, y, z again.
         c = self.kin.points(joint_major_rows(rollout.q)).permute(1, 2, 0)
         x, y, z = c[:, 0], c[:, 1], c[:, 2]
         if not self.mobile:
