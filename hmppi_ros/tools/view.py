@@ -1047,11 +1047,21 @@ def main(argv=None):
         f'joining ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}'
     note = '' if view.server.get_port() == args.port else f' (port {args.port} was taken)'
     print(f'[view] {what}: open {url}{note}', flush=True)
+    t0 = time.monotonic()
+    ticks = 0
+
+    def count(i):
+        nonlocal ticks
+        ticks = i + 1
+
     try:
-        run_loop(source, view, args.rate, stop, args.duration)
+        run_loop(source, view, args.rate, stop, args.duration, on_tick=count)
     except KeyboardInterrupt:
         pass
     finally:
+        took = max(time.monotonic() - t0, 1e-9)
+        print(f'[view] {ticks} scene updates in {took:.1f} s ({ticks / took:.1f}/s)',
+              flush=True)
         view.stop()
         source.close()
         for sig, handler in old.items():
