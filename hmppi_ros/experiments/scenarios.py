@@ -195,16 +195,20 @@ def classify_failure(rec, result):
     return 'timeout_approaching' if s['pos_err'][-1] < 0.5 * s['pos_err'][0] else 'stalled'
 
 
-def camera_for(experiment, goal, mobile):
+def camera_for(experiment, goal, mobile, robot):
     """Camera keyword arguments for the snapshots of a trial.
 
     :param experiment: experiment name
     :param goal: the trial's goal
     :param mobile: mobile base
+    :param robot: the robot description (fixed base: the view is scaled to its reach)
     """
     if not mobile:
-        # Close on the arm and the goal ball, from the front-right like the report's figures.
-        return {'target': [0.28, 0.05, 0.35], 'distance': 1.3, 'yaw': 55.0, 'pitch': -22.0}
+        # Close on the arm and the goal ball, from the front-right like the report's figures:
+        # a third of the reach ahead, 0.3 of the arm's height up, 1.6 reaches away.
+        reach, top = robot.reach, robot.shoulder_height + robot.reach
+        return {'target': [reach / 3.0, 0.05, 0.3 * top], 'distance': 1.6 * reach,
+                'yaw': 55.0, 'pitch': -22.0}
     gx, gy = goal.position[0], goal.position[1]
     dist = math.hypot(gx, gy)
     # Wide fixed view over start and goal, so the base's travel is visible (figures 8-9).
@@ -327,7 +331,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
                                         settle=exp.settle,
                                         snapshot_every=exp.snapshot_every if snap_dir else None,
                                         snapshot_dir=snap_dir,
-                                        camera=camera_for(name, goal, mobile))
+                                        camera=camera_for(name, goal, mobile, robot))
                 result = rec.metrics()
                 result['failure'] = classify_failure(rec, result)
                 result['trial_wall_s'] = rec.info.get('wall_s')
