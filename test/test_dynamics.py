@@ -147,3 +147,21 @@ def test_joint_major_rollout_keeps_its_planes_and_state_rows_match():
     torch.testing.assert_close(rows, same)
     torch.testing.assert_close(rows[2 * 4 + 3], torch.cat([r.q[2, 3], r.base[2, 3]]))
     torch.testing.assert_close(state_rows(r.q)[7], r.q[1, 3])
+
+
+@pytest.mark.parametrize('dt', [[0.02, 0.02], [0.1, 0.2, 0.3]])
+def test_sample_major_rollout_matches_the_loop(dt):
+    # The controller's kernel (prefix sums on (K, H, A)) against the same loop, uniform and not.
+    rng = np.random.default_rng(5)
+    dt = np.asarray(dt)
+    actions = rng.normal(size=(4, len(dt), 10))
+    q0, qd0 = rng.normal(size=7), rng.normal(size=7)
+    base0 = np.array([0.3, -0.1, 3.0])
+    r = Integrator(dt, mobile=True, dtype=torch.float64).rollout_sample_major(
+        torch.tensor(q0), torch.tensor(qd0), torch.tensor(actions), torch.tensor(base0))
+    q, qd, base = loop_rollout(q0, qd0, actions[..., :7], dt, base0, actions[..., 7:])
+    assert r.q.is_contiguous() and r.q_jm is None
+    np.testing.assert_allclose(r.q.numpy(), q, atol=1e-12)
+    np.testing.assert_allclose(r.qd.numpy(), qd, atol=1e-12)
+    np.testing.assert_allclose(r.base.numpy(), base, atol=1e-12)
+    np.testing.assert_allclose(r.base_vel.numpy(), actions[..., 7:])

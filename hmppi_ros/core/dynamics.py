@@ -67,6 +67,12 @@ class Integrator:
     returns ``(K, H, .)`` views of joint-major buffers, so callers keep the ``(K, H, .)``
     indexing of :class:`~hmppi_ros.core.costs.Rollout`.
 
+    Short horizons (the controller's ``H = 2``) are cheaper *sample-major*: a GEMM of
+    ``(A*K, 2) x (2, 2)`` buys nothing over two prefix sums, while the layout change would cost
+    a copy of every sample. :meth:`rollout_sample_major` integrates the same equations with
+    prefix sums on ``(K, H, A)`` contiguous actions (tested against the same step-by-step loop
+    as :meth:`rollout`); which one a caller uses is fixed at its construction.
+
     The action vector is the ``n`` joint accelerations, then, on a mobile base, the
     ``BaseDescription.dof = 3`` base twist ``vx, vy, w``: ``n`` is the action size minus the
     base's, so the same integrator serves any arm.
@@ -92,6 +98,10 @@ class Integrator:
         self.t = t.to(**opts)
         self.mobile = bool(mobile)
         self.horizon = len(dt64)
+        # Sample-major steps: one scalar when the grid is uniform (then ``x0 + dt * cumsum``,
+        # one kernel per quantity), else a (H, 1) column.
+        uniform = bool(torch.all(dt64 == dt64[0]))
+        self._step = float(dt64[0]) if uniform else self.dt[:, None]
 
     def arm(self, q0, qd0, qdd):
         """Roll out the arm from one state under ``K`` acceleration sequences (eq. 4-5).
@@ -165,4 +175,49 @@ class Integrator:
         if self.mobile:
             out.base = self.base(base0, a[n:]).permute(1, 2, 0)
             out.base_vel = a[n:].permute(1, 2, 0)
+        return out
+
+    def rollout_sample_major(self, q0, qd0, actions, base0=None):
+        """:meth:`rollout` with prefix sums on ``(K, H, A)`` contiguous actions (short horizons).
+
+        ``qd_h = qd_0 + sum_{j <= h} dt_j qdd_j`` and ``q_h = q_0 + sum_{j <= h} dt_j qd_j``
+        (eq. 4-5, semi-implicit Euler); the base as in :meth:`base` (eq. 6). Every output is
+        ``(K, H, .)`` contiguous.
+
+        :param q0: ``(n,)`` joint positions, rad
+        :param qd0: ``(n,)`` joint velocities, rad/s
+        :param actions: ``(K, H, A)`` contiguous actions
+        :param base0: ``(3,)`` base pose (mobile only)
+        :returns: :class:`~hmppi_ros.core.costs.Rollout`
+        """
+        n = actions.shape[-1] - self.n_base
+        step = self._step
+        qdd = actions[..., :n]
+        if isinstance(step, float):
+            qd = torch.add(qd0, torch.cumsum(qdd, 1), alpha=step)
+            q = torch.add(q0, torch.cumsum(qd, 1), alpha=step)
+        else:
+            qd = torch.cumsum(qdd * step, 1).add_(qd0)
+            q = torch.cumsum(qd * step, 1).add_(q0)
+        out = Rollout(q=q, qd=qd, qdd=qdd, dt=self.dt)
+        if self.mobile:
+            twist = actions[..., n:]
+            if isinstance(step, float):
+                yaw_end = torch.add(base0[2], torch.cumsum(twist[..., 2], 1), alpha=step)
+                yaw = yaw_end - step * twist[..., 2]       # heading during each step
+                c, s = torch.cos(yaw), torch.sin(yaw)
+                vx, vy = twist[..., 0], twist[..., 1]
+                x = torch.add(base0[0], torch.cumsum(vx * c - vy * s, 1), alpha=step)
+                y = torch.add(base0[1], torch.cumsum(vx * s + vy * c, 1), alpha=step)
+            else:
+                dt = step[:, 0]
+                w_dt = twist[..., 2] * dt
+                yaw_end = torch.cumsum(w_dt, 1).add_(base0[2])
+                yaw = yaw_end - w_dt
+                c, s = torch.cos(yaw), torch.sin(yaw)
+                vx, vy = twist[..., 0] * dt, twist[..., 1] * dt
+                x = torch.cumsum(vx * c - vy * s, 1).add_(base0[0])
+                y = torch.cumsum(vx * s + vy * c, 1).add_(base0[1])
+            out.base = torch.stack([x, y, yaw_end], -1)
+            out.base_vel = twist
         return out

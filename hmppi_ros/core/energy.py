@@ -30,10 +30,12 @@ class EnergyController(MPPI):
 
     Each :meth:`step` samples ``K`` action sequences of ``H`` steps,
     ``u = clip(mu + eps, -u_max, u_max)`` with ``eps ~ N(0, diag(sigma^2))`` (sample 0 is the
-    mean itself), rolls them out with semi-implicit Euler from the measured state, weights them
-    with ``w_k = softmax(-S_k / lambda)`` and blends the weighted mean into the warm-started
-    mean, ``mu <- (1 - alpha_mu) mu + alpha_mu sum_k w_k u_k``. The first action is the
-    command; the mean is then shifted by the time that passes until the next step.
+    mean itself), rolls them out with the core's integrator (semi-implicit Euler, sample-major
+    prefix sums at this short horizon) from the measured state, weights them with
+    ``w_k = softmax(-S_k / lambda)`` and blends the weighted mean into the warm-started mean,
+    ``mu <- (1 - alpha_mu) mu + alpha_mu sum_k w_k u_k`` (:class:`~hmppi_ros.core.mppi.MPPI`).
+    The first action is the command; the mean is then shifted by the time that passes until
+    the next step.
 
     Desired state of eq. 1 (``q_des``, ``qd_des``, valid at the state's time): the previous
     desired state integrated with the previous ``qdd`` over the elapsed time (exact for a
@@ -66,15 +68,14 @@ class EnergyController(MPPI):
         bounds = [float(cfg.max_acceleration)] * n + (
             [float(v) for v in cfg.base_max_velocity] if mobile else [])
         super().__init__(cfg, robot, np.full(self.H, float(cfg.dt)), bounds,
-                         shift='interpolate')
+                         shift='interpolate', layout='sample')
         self.nu = self.n_act
         self.period = 1.0 / float(cfg.rate)
         self.energy = next((t for t in self.terms if isinstance(t, EnergyCost)), None)
-        # Sampling std (A, 1, 1) of the joint-major buffer; the noise is drawn sample-major
-        # (K, H, A), the order of the seeded generator's stream.
-        self.noise_std = torch.as_tensor(std, **self._opts)[:, None, None]
+        # Sampling std (A,); the noise is drawn (K, H, A), the order of the sample buffer.
+        self.noise_std = torch.as_tensor(std, **self._opts)
         self._noise = torch.empty(self.K, self.H, self.nu, **self._opts)
-        self._noise_jm = self._noise.permute(2, 0, 1)
+        self._buffer = self.actions.permute(1, 2, 0)          # (K, H, A) contiguous
         self._gen = torch.Generator(device=self.device)
         self._qd_max = np.asarray(robot.qd_max, dtype=np.float64)
         self._base_acc = np.asarray(getattr(cfg, 'base_max_acceleration', [np.inf] * 3), float)
@@ -213,9 +214,9 @@ class EnergyController(MPPI):
         # Gaussian samples around the mean, joint-major; sample 0 is the mean itself.
         self._noise.normal_(generator=self._gen)
         self._noise[0].zero_()
-        actions = torch.addcmul(self.mean[:, None], self._noise_jm, self.noise_std,
-                                out=self.actions)
-        costs, _ = self.evaluate(self.clamp_(actions), q0, qd0, base0)
+        torch.addcmul(self.mean.T, self._noise, self.noise_std, out=self._buffer)
+        actions = self.clamp_(self.actions)
+        costs, _ = self.evaluate(actions, q0, qd0, base0)
         up = self.update(actions, costs)
         u0 = self.mean[:, 0].cpu().numpy().astype(np.float64)
 

@@ -21,8 +21,12 @@
    (:attr:`MPPI.nonfinite_resets`). Each step's info carries ``nonfinite_resets`` (cumulative)
    and ``nonfinite_samples`` (this step's count).
 
-Samples live in one *joint-major* buffer ``(A, K, H)`` (each action dimension's samples and
-steps contiguous; see :class:`~hmppi_ros.core.dynamics.Integrator` for why). What differs
+Samples are always seen as ``(A, K, H)`` (:attr:`MPPI.actions`). The planner's buffer is
+*joint-major* (each action dimension's samples and steps contiguous; see
+:class:`~hmppi_ros.core.dynamics.Integrator` for why); the controller's (``H = 2``) is
+*sample-major* ``(K, H, A)`` underneath: at that size the integrator's prefix sums need no
+layout copy and the blend ``sum_k w_k u_k`` is one matrix-vector product on a ``(K, H*A)``
+view instead of a batched product (measured 4 us against 56 us at ``K = 500``). What differs
 stays in the subclasses: :class:`~hmppi_ros.core.storm.StormPlanner` draws Halton knot noise,
 keeps the previous best and parks the base; :class:`~hmppi_ros.core.energy.EnergyController`
 draws Gaussian noise, integrates eq. 1's desired state and smooths the base command.
@@ -39,7 +43,7 @@ import numpy as np
 import torch
 
 from .costs import build_costs, CostContext, CostManager
-from .costs.base import joint_major_rows
+from .costs.base import state_rows
 from .dynamics import Integrator
 from .robot import ArmKinematics
 
@@ -159,6 +163,18 @@ class TimeShift:
         return x @ op
 
 
+def _weighted_sample_major(w, actions):
+    """``sum_k w_k u_k`` as ``(A, H)`` for an ``(A, K, H)`` view of a ``(K, H, A)`` buffer.
+
+    :param w: ``(K,)`` weights
+    :param actions: ``(A, K, H)`` view whose ``permute(1, 2, 0)`` is contiguous
+    :returns: ``(A, H)`` (a transposed view of one matrix-vector product)
+    """
+    s = actions.permute(1, 2, 0)
+    k, h, a = s.shape
+    return (w @ s.reshape(k, h * a)).view(h, a).T
+
+
 @dataclass
 class Update:
     """Result of :meth:`MPPI.update`.
@@ -200,11 +216,13 @@ class MPPI:
     :param min_std: floor of the adapted std
     :param kinematics: build the forward kinematics even when no cost term needs it
     :param compile_fk: ``torch.compile`` the batched forward kinematics
+    :param layout: memory order of the sample buffer under the ``(A, K, H)`` view:
+        ``joint`` (``(A, K, H)`` contiguous) or ``sample`` (``(K, H, A)`` contiguous)
     """
 
     def __init__(self, cfg, robot, dt, bounds, discount=None, shift='hold', std=None,
                  update_cov=False, step_size_cov=0.0, min_std=0.0, kinematics=False,
-                 compile_fk=False):
+                 compile_fk=False, layout='joint'):
         self.cfg = cfg
         self.robot = robot
         self.mobile = robot.mobile
@@ -247,7 +265,16 @@ class MPPI:
         self.alpha_sigma = float(step_size_cov)
         self.min_std = float(min_std)
         self.init_std = None if std is None else torch.as_tensor(std, **self._opts)
-        self.actions = torch.empty(self.n_act, self.num_samples, self.horizon, **self._opts)
+        shape = (self.n_act, self.num_samples, self.horizon)
+        self._sample_major = layout == 'sample'
+        if layout == 'joint':
+            self.actions = torch.empty(shape, **self._opts)
+            self._weighted = torch.matmul
+        elif layout == 'sample':
+            self.actions = torch.empty(shape[1:] + shape[:1], **self._opts).permute(2, 0, 1)
+            self._weighted = _weighted_sample_major
+        else:
+            raise ValueError(f'unknown sample layout "{layout}"')
         self.nonfinite_resets = 0
         self._last = None          # (rollout, q0, base0, total) of the last iteration
 
@@ -289,16 +316,22 @@ class MPPI:
     def evaluate(self, actions, q0, qd0, base0=None):
         """Roll out joint-major action sequences and return their per-step costs.
 
-        :param actions: ``(A, K, H)`` contiguous actions
+        :param actions: ``(A, K, H)`` actions, :attr:`actions` or a view of the same layout
         :param q0: ``(n,)`` joint positions, rad
         :param qd0: ``(n,)`` joint velocities, rad/s
         :param base0: ``(3,)`` base pose ``x, y, yaw`` (mobile only)
         :returns: ``(costs (K, H), rollout)``
         """
-        rollout = self.integrator.rollout_joint_major(q0, qd0, actions, base0)
+        if self._sample_major:
+            rollout = self.integrator.rollout_sample_major(q0, qd0, actions.permute(1, 2, 0),
+                                                           base0)
+        else:
+            rollout = self.integrator.rollout_joint_major(q0, qd0, actions, base0)
         if self.needs_ee:
-            base = None if rollout.base is None else joint_major_rows(rollout.base)
-            rollout.ee = self._fk(rollout.q_jm.reshape(self.n_joints, -1).T, base)
+            base = None if rollout.base is None else state_rows(rollout.base)
+            q = state_rows(rollout.q) if rollout.q_jm is None else rollout.q_jm.reshape(
+                self.n_joints, -1).T
+            rollout.ee = self._fk(q, base)
         self._last = (rollout, q0, base0, None)
         return self.costs(rollout), rollout
 
@@ -321,7 +354,7 @@ class MPPI:
                 self.reset_warm_start()
                 self._keep_total(total)
                 return Update(torch.zeros_like(total), total, 0.0, lo, bad, True)
-        weighted = torch.matmul(w, actions)                     # (A, H): sum_k w_k u_k
+        weighted = self._weighted(w, actions)                   # (A, H): sum_k w_k u_k
         self.mean = ((1.0 - self.alpha_mu) * self.mean).add_(self.alpha_mu * weighted)  # eq. 25
         if self.update_cov:                                     # eq. 26, diagonal per step
             d = actions - self.mean[:, None]

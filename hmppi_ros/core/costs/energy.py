@@ -104,7 +104,6 @@ class EnergyCost(CostTerm):
         self._proj = self.tensor(np.concatenate([-2.0 * e, u], axis=0).T.copy())  # (D, 2S)
         self._bias = self.tensor(np.concatenate([(e * e).sum(-1), -(e * u).sum(-1)])[None])
         self._zero = self.tensor([0.0])
-        self._eps = self.tensor(self.eps)
         self._len = self.tensor(length)
         self._phi = self.tensor(phi)
         self._table = self.tensor(table)
@@ -179,9 +178,8 @@ class EnergyCost(CostTerm):
         tau = t[:, 0] * g[:, cols['inv']]                                            # eq. 30
         # w_p c_p with c_p = sqrt(d^2 + eps^2) - eps (eps = 0: the plain distance); the -w_p eps
         # is folded into the table's phi column, so eq. 31 and the constant come in one addcmul.
-        # One norm kernel and one hypot instead of square, sum, add and root.
-        d = torch.linalg.vector_norm(r, dim=-1)
-        c_p = torch.hypot(d, self._eps) if self.eps > 0 else d
+        d2 = (r * r).sum(-1)      # (linalg.vector_norm is 100x slower on these strided rows)
+        c_p = d2.add_(self.eps * self.eps).sqrt_() if self.eps > 0 else d2.sqrt_()
         cost = torch.addcmul(g[:, cols['phi']], tau, g[:, cols['dphi']])
         cost = cost.add_(c_p, alpha=self.w_path)
         if self.w_velocity > 0:
