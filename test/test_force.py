@@ -38,7 +38,7 @@ class ToyModel:
 
 def _law(model, **cfg):
     return HybridForceLaw(model, np.full(7, 400.0), np.full(7, 40.0), np.full(7, 1e6),
-                          ForceControlConfig(**cfg), damping=0.0)
+                          ForceControlConfig(**cfg), damping=0.0, period=0.005)
 
 
 def test_free_mode_is_plain_computed_torque():
@@ -83,15 +83,49 @@ def test_contact_mode_removes_only_the_normal_part_of_the_motion_command():
 
 def test_approach_mode_lowers_the_hand_at_the_approach_speed():
     model = ToyModel()
-    law = _law(model, approach_speed=0.02, approach_gain=40.0)
+    law = _law(model, approach_speed=0.02, approach_gain=40.0, approach_ki=400.0,
+               approach_limit=10.0)
     z = np.zeros(7)
     tau = law.torque(z, z, z, z, z, APPROACH, normal=(0, 0, 1))
     acc = model.task_acceleration(tau)
-    # At rest the velocity loop asks for 40/s * 0.02 m/s = 0.8 m/s^2 downwards, nothing else.
-    assert np.allclose(acc, [0, 0, -0.8, 0, 0, 0], atol=1e-9)
+    # At rest the velocity loop asks for 40/s * 0.02 m/s = 0.8 m/s^2 downwards plus one period
+    # of the integral, 400/s^2 * 0.02 m/s * 0.005 s = 0.04 m/s^2; nothing else.
+    assert np.allclose(acc, [0, 0, -0.84, 0, 0, 0], atol=1e-9)
+    # Stalled (on the surface) for 0.1 s more: the integral presses harder, up to its limit.
+    for _ in range(20):
+        tau = law.torque(z, z, z, z, z, APPROACH, normal=(0, 0, 1))
+    assert model.task_acceleration(tau)[2] == pytest.approx(-0.8 - 400.0 * 0.02 * 0.105)
+    for _ in range(400):
+        tau = law.torque(z, z, z, z, z, APPROACH, normal=(0, 0, 1))
+    assert model.task_acceleration(tau)[2] == pytest.approx(-0.8 - 10.0)
+    # Leaving the approach forgets the integral.
+    law.torque(z, z, z, z, z, FREE)
+    tau = law.torque(z, z, z, z, z, APPROACH, normal=(0, 0, 1))
+    assert model.task_acceleration(tau)[2] == pytest.approx(-0.84)
+    law.torque(z, z, z, z, z, FREE)
     # Moving down at the approach speed already (and on the desired state): no correction.
     qd = np.linalg.lstsq(model.jac, [0, 0, -0.02, 0, 0, 0], rcond=None)[0]
     tau = law.torque(z, qd, z, qd, z, APPROACH, normal=(0, 0, 1))
+    assert np.allclose(model.task_acceleration(tau), 0.0, atol=1e-9)
+
+
+def test_tilt_servo_turns_the_tool_flat_and_leaves_the_rest():
+    model = ToyModel()
+    law = _law(model, tilt_bandwidth=30.0, normal_damping=0.0)
+    z = np.zeros(7)
+    a = 0.01
+    tilted = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    flat = np.eye(3)
+    tau = law.torque(z, z, z, z, z, CONTACT, normal=(0, 0, 1), f_cmd=0.0, rotation=tilted,
+                     rotation_des=flat)
+    acc = model.task_acceleration(tau)
+    # Rotation back about -x at w^2 * angle (the small-angle error vector), nothing else.
+    assert acc[3] == pytest.approx(-900.0 * math.sin(a), rel=1e-6)
+    assert np.allclose(acc[[0, 1, 2, 4, 5]], 0.0, atol=1e-9)
+    # A rotation about the normal is not the servo's business: it stays with the command.
+    yawed = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    tau = law.torque(z, z, z, z, z, CONTACT, normal=(0, 0, 1), f_cmd=0.0, rotation=yawed,
+                     rotation_des=flat)
     assert np.allclose(model.task_acceleration(tau), 0.0, atol=1e-9)
 
 
@@ -107,7 +141,7 @@ def test_torques_are_clipped_and_counted():
 def test_regulator_modes_ramp_and_pi():
     cfg = ForceControlConfig(touch_threshold=3.0, setpoint_ramp=0.3, force_kp=0.5,
                              force_ki=5.0, integral_limit=15.0, release_threshold=0.5,
-                             release_time=0.05)
+                             release_time=0.05, integral_band=100.0)
     reg = ForceRegulator(cfg, 10.0)
     assert reg.update(0.0, 5.0, 0.005) == (FREE, 0.0)              # not descending yet
     reg.start_approach()
@@ -130,6 +164,13 @@ def test_regulator_modes_ramp_and_pi():
     for i in range(2000):
         mode, f = reg.update(3.0 + 0.005 * i, 40.0, 0.005)
     assert reg.integral == -15.0 and f == 0.0
+    # Anti-windup: outside the band the integral holds still.
+    reg.cfg.integral_band = 3.0
+    reg.integral = 1.0
+    reg.update(15.0, 2.0, 0.005)
+    assert reg.integral == 1.0
+    reg.update(15.005, 9.0, 0.005)
+    assert reg.integral == pytest.approx(1.0 + 5.0 * 1.0 * 0.005)
     # Contact lost for longer than release_time: back to the slow descent.
     reg.update(20.0, 0.1, 0.005)
     assert reg.mode == CONTACT

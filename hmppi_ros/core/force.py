@@ -5,39 +5,40 @@ The design (docs/force.md; issue 12) splits the work by level, as the report spl
 - **Planner** (STORM, 10 Hz): plans the stroke *on* the surface. :class:`WipePathCost` pulls
   the hand, at every rollout step ``h``, onto the point the path reference reaches at that
   step's time, ``p(t0 + t_h)`` (not one goal for the whole horizon, so corners are seen coming),
-  with the tool pointing into the surface; on the mobile base it also pulls the base along the
-  path at a fixed offset from the hand, so the base travels with the stroke.
+  with the tool pointing into the surface; it can also pull a planned base along the path.
 - **Controller** (Energy-MPPI, 200 Hz): tracks that reference in joint space, unchanged.
-- **Eq. 1 becomes hybrid** (:class:`HybridForceLaw`): the motion command of eq. 1 (MPPI
-  acceleration plus the PD on the integrated desired state) keeps every task direction except
-  the surface normal ``n``; along ``n`` a force loop takes over,
+- **Eq. 1 becomes hybrid** (:class:`HybridForceLaw`): the motion command of eq. 1, ``a_m =
+  qdd_d + Kp (q_d - q) + Kd (qd_d - qd)`` (MPPI acceleration plus the acceleration-space PD of
+  :mod:`~hmppi_ros.core.computed_torque`), keeps every task direction of the hand except a
+  small subspace ``B`` near the surface: the normal ``n`` and the tool's two tilts. There the
+  law sets the task acceleration itself, dynamically consistently, and presses:
 
-  ``tau = M a_m - J^T Lambda e e^T J a_m + J^T e (-f_cmd - Lambda_e d_n v_n) + C qd + g``
+  ``tau = M a_m + J^T Lambda B (delta - B^T J a_m) + J^T [-f_cmd n; 0] + C qd + g``
 
-  with ``a_m = qdd_d + Kp (q_d - q) + Kd (qd_d - qd)`` (acceleration-space PD, as
-  :mod:`~hmppi_ros.core.computed_torque`), ``J`` the 6 x n hand Jacobian, ``Lambda = (J M^-1
-  J^T)^-1`` the task-space inertia, ``e = [n; 0]``, ``Lambda_e = e^T Lambda e``, ``v_n`` the
-  hand's normal velocity. The first correction removes the normal component of the motion
-  command's task acceleration in a dynamically consistent way (the other five task
-  accelerations and the null space are untouched); the second is the feed-forward ``J^T F_d``
-  the issue asks for plus a PI on the measured normal force and a normal damping:
+  with ``J`` the 6 x n hand Jacobian, ``Lambda = (J M^-1 J^T)^-1`` the task-space inertia,
+  ``delta`` the law's accelerations in ``B`` (normal damping or the descent's velocity loop;
+  the tilt servo that holds the tool flat) and the feed-forward ``J^T F_d`` the issue asks for
+  plus a PI on the measured normal force:
 
-  ``f_cmd = f_sp + k_p (f_sp - f_meas) + k_i int (f_sp - f_meas) dt``.
+  ``f_cmd = f_sp + k_p (f_sp - f_meas) + k_i int (f_sp - f_meas) dt``
 
-  Gravity is in ``g(q)`` (the hand's weight is carried by the arm, so the force on the table is
+  (the integral runs only within ``integral_band`` of the set point: anti-windup).
+
+  Gravity is in ``g(q)`` (the arm carries the hand's weight, so the force on the table is
   ``f_cmd`` at rest). Nothing is pressed open loop: before the first touch the normal loop is a
-  velocity loop, ``a_n = k_v (-v_app - v_n)``, that lowers the tool at ``approach_speed`` until
-  the wrist sensor reads ``touch_threshold``; then the set point ramps from the touch force to
-  the task's force. If the sensed force stays below ``release_threshold`` for ``release_time``
-  the loop goes back to the slow descent, so a lost contact is found again.
+  velocity loop, ``k_v (-v_app - v_n)``, that lowers the tool at ``approach_speed`` until the
+  wrist sensor reads ``touch_threshold``; then the set point ramps from the touch force to the
+  task's force. If the sensed force stays below ``release_threshold`` for ``release_time`` the
+  loop goes back to the slow descent, so a lost contact is found again.
 
 The force loop runs with the controller (200 Hz, zero-order hold). With the soft tool contact
 of :mod:`~hmppi_ros.sim.contact` (3e4 N/m) the contact mode is about 17 Hz, well inside it;
-force.md measured a proportional gain of 1 fine, 2 marginal, 4 unstable at that hold.
+shared/research/force.md measured a proportional gain of 1 fine, 2 marginal, 4 unstable at that
+hold (we use 0.5).
 
 Everything here is numpy (per-tick, one state) except :class:`WipePathCost` (batched torch).
-Symbols beside the equations: ``f_sp`` set point, ``f_meas`` sensed normal force, ``n`` the
-surface normal in the arm base frame.
+Symbols: ``f_sp`` set point, ``f_meas`` sensed normal force, ``n`` the surface normal in the
+arm base frame, ``v_n`` the hand's normal velocity.
 """
 
 from dataclasses import dataclass
@@ -64,6 +65,11 @@ class ForceControlConfig:
     :param normal_damping: ``d_n``, acceleration-space damping along the normal in contact, 1/s
     :param approach_speed: ``v_app``, descent speed before the first touch, m/s
     :param approach_gain: ``k_v``, velocity-loop gain of the descent, 1/s
+    :param approach_ki: ``k_vi``, integral gain of the descent's velocity loop, 1/s^2: stalled
+        on the surface, the loop presses harder and harder (``Lambda_n k_vi v_app`` N/s) until
+        the touch is sensed; a P loop alone presses only ``Lambda_n k_v v_app`` (0.5 N at
+        5 mm/s, never reaching the touch threshold)
+    :param approach_limit: clamp of the integral part, m/s^2
     :param touch_threshold: sensed normal force that counts as touching, N (force.md: 0.5 N
         triggered on inertial readings in free air, 3 N did not)
     :param release_threshold: sensed force below which the contact counts as lost, N
@@ -71,25 +77,34 @@ class ForceControlConfig:
     :param setpoint_ramp: time to ramp the set point from the touch force to the task's, s
     :param max_force: cap on the commanded normal force, N
     :param filter_cutoff: cutoff of the first-order low-pass on the sensed force, Hz
+    :param tilt_bandwidth: ``w_R``, bandwidth of the tool-tilt servo near the surface, rad/s
+        (0: the motion command keeps the tilts)
+    :param integral_band: the integral only runs while ``|f_sp - f_meas|`` is below this, N
+        (anti-windup: a push that lifts a finger must not wind it up)
     """
 
     force_kp: float = 0.5
     force_ki: float = 5.0
-    integral_limit: float = 15.0
+    integral_limit: float = 5.0
     normal_damping: float = 40.0
     approach_speed: float = 0.02
     approach_gain: float = 40.0
+    approach_ki: float = 400.0
+    approach_limit: float = 10.0
     touch_threshold: float = 3.0
     release_threshold: float = 0.5
     release_time: float = 0.05
     setpoint_ramp: float = 0.05
     max_force: float = 60.0
     filter_cutoff: float = 60.0
+    tilt_bandwidth: float = 30.0
+    integral_band: float = 3.0
 
     def validate(self):
         """Check the values; raise ``ValueError`` naming the bad one."""
         for name in ('force_kp', 'force_ki', 'integral_limit', 'normal_damping',
-                     'approach_gain', 'release_time', 'setpoint_ramp'):
+                     'approach_gain', 'release_time', 'setpoint_ramp', 'tilt_bandwidth',
+                     'integral_band', 'approach_ki', 'approach_limit'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f'force control: {name} must be >= 0, got {v!r}')
@@ -205,7 +220,8 @@ class ForceRegulator:
         f_sp = self.current_setpoint(t)
         err = f_sp - f_meas
         lim = cfg.integral_limit
-        self.integral = min(lim, max(-lim, self.integral + cfg.force_ki * err * dt))
+        if abs(err) < cfg.integral_band:
+            self.integral = min(lim, max(-lim, self.integral + cfg.force_ki * err * dt))
         f_cmd = f_sp + cfg.force_kp * err + self.integral
         self.f_cmd = min(cfg.max_force, max(0.0, f_cmd))
         return self.mode, self.f_cmd
@@ -222,15 +238,18 @@ class HybridForceLaw:
     :param tau_max: ``(n,)`` torque limits, N*m
     :param cfg: :class:`ForceControlConfig`
     :param damping: Tikhonov term of the task-inertia inverse (near singular postures), 1
+    :param period: command period, s (the descent's integral advances by it per call)
     """
 
-    def __init__(self, model, kp, kd, tau_max, cfg, damping=1e-6):
+    def __init__(self, model, kp, kd, tau_max, cfg, damping=1e-6, period=0.005):
         self.model = model
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
         self.tau_max = np.asarray(tau_max, dtype=float)
         self.cfg = cfg.validate()
         self.damping = float(damping)
+        self.period = float(period)
+        self._behind = 0.0      # integral of the descent's velocity error, m
         self.clipped_count = 0
         self.last = {}
 
@@ -247,8 +266,24 @@ class HybridForceLaw:
                 + self.kd * (np.asarray(qd_des, float) - qd))
 
     def torque(self, q, qd, q_des, qd_des, qdd_des, mode=FREE, normal=(0.0, 0.0, 1.0),
-               f_cmd=0.0, approach_speed=None):
+               f_cmd=0.0, approach_speed=None, rotation=None, rotation_des=None):
         """Joint torques of the hybrid law (module docstring), clipped to ``tau_max``.
+
+        Near the surface (``approach`` and ``contact``) the law owns a subspace of the hand's
+        task space, spanned by the orthonormal columns of ``B`` (6 x k): the normal ``[n; 0]``
+        and, when both rotations are given and ``tilt_bandwidth > 0``, the two tilts
+        ``[0; u_1]``, ``[0; u_2]`` (``u_i`` in the surface plane). The motion command's task
+        acceleration in that subspace is replaced by the law's own, ``delta``, through
+        ``J^T Lambda B delta`` (dynamically consistent: the other task accelerations and the
+        null space are untouched), and in contact the normal force ``-f_cmd n`` is added as
+        ``J^T F``:
+
+        - normal, approach: ``k_v (-v_app - v_n) + k_vi int (-v_app - v_n) dt`` (a guarded
+          move); contact: ``-d_n v_n`` (plus the force);
+        - tilts: ``u_i . (K_R e_R - D_R omega)``, ``K_R = w_R^2``, ``D_R = 2 w_R``, ``e_R`` the
+          rotation vector from the hand's rotation to ``rotation_des``: the tool is held flat
+          on the surface against the friction moment at the tip, which the joint-space PD
+          (through the wrist's small inertia) resists only weakly.
 
         :param q: ``(n,)`` measured positions, rad
         :param qd: ``(n,)`` measured velocities, rad/s
@@ -259,6 +294,8 @@ class HybridForceLaw:
         :param normal: ``(3,)`` unit surface normal (out of the surface) in the arm base frame
         :param f_cmd: commanded normal force in contact, N (> 0 presses)
         :param approach_speed: descent speed in approach mode, m/s (default: the config's)
+        :param rotation: ``(3, 3)`` measured hand rotation in the arm base frame, or None
+        :param rotation_des: ``(3, 3)`` wanted tool rotation in the arm base frame, or None
         :returns: ``(n,)`` N*m
         """
         q = np.asarray(q, dtype=float)
@@ -267,30 +304,55 @@ class HybridForceLaw:
         m = self.model.mass_matrix(q)
         tau = m @ a_m + self.model.bias(q, qd)
         info = {'mode': mode}
+        if mode != APPROACH:
+            self._behind = 0.0
         if mode != FREE:
+            if mode not in MODES:
+                raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+            cfg = self.cfg
             jl, ja = self.model.hand_jacobian(q)
             jac = np.vstack([jl, ja])                                  # (6, n)
             n = np.asarray(normal, dtype=float)
-            e = np.concatenate([n / np.linalg.norm(n), np.zeros(3)])  # (6,)
+            n = n / np.linalg.norm(n)
+            tilt = (rotation is not None and rotation_des is not None
+                    and cfg.tilt_bandwidth > 0)
+            basis = [np.concatenate([n, np.zeros(3)])]
+            if tilt:
+                u1 = np.cross(n, [1.0, 0.0, 0.0])
+                if np.linalg.norm(u1) < 0.1:
+                    u1 = np.cross(n, [0.0, 1.0, 0.0])
+                u1 /= np.linalg.norm(u1)
+                u2 = np.cross(n, u1)
+                basis += [np.concatenate([np.zeros(3), u1]), np.concatenate([np.zeros(3), u2])]
+            b = np.stack(basis, axis=1)                                # B, (6, k)
             m_inv_jt = np.linalg.solve(m, jac.T)                       # M^-1 J^T, (n, 6)
             lam_inv = jac @ m_inv_jt + self.damping * np.eye(6)
-            lam_e = np.linalg.solve(lam_inv, e)                        # Lambda e, (6,)
-            lam_ee = float(e @ lam_e)                                  # Lambda_e, kg
-            v_n = float(e @ (jac @ qd))
-            a_n_cmd = float(e @ (jac @ a_m))
-            # Remove the motion command's normal task acceleration (dynamically consistent).
-            tau = tau - jac.T @ (lam_e * a_n_cmd)
+            lam_b = np.linalg.solve(lam_inv, b)                        # Lambda B, (6, k)
+            xd = jac @ qd
+            v_n = float(n @ xd[:3])
+            delta = -(b.T @ (jac @ a_m))                               # remove the command
             if mode == APPROACH:
-                v_ref = -(self.cfg.approach_speed if approach_speed is None
+                v_ref = -(cfg.approach_speed if approach_speed is None
                           else float(approach_speed))
-                a_n = self.cfg.approach_gain * (v_ref - v_n)
-                tau = tau + jac.T @ (lam_e * a_n)
-            elif mode == CONTACT:
-                force = -float(f_cmd) * e - lam_ee * self.cfg.normal_damping * v_n * e
-                tau = tau + jac.T @ force
+                self._behind += (v_ref - v_n) * self.period
+                lim = cfg.approach_limit
+                a_i = min(lim, max(-lim, cfg.approach_ki * self._behind))
+                self._behind = a_i / cfg.approach_ki if cfg.approach_ki > 0 else 0.0
+                delta[0] += cfg.approach_gain * (v_ref - v_n) + a_i
             else:
-                raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
-            info.update(v_n=v_n, lambda_n=lam_ee, f_cmd=float(f_cmd))
+                delta[0] += -cfg.normal_damping * v_n
+            if tilt:
+                r = np.asarray(rotation, dtype=float)
+                g = np.asarray(rotation_des, dtype=float)
+                e_r = 0.5 * sum(np.cross(r[:, i], g[:, i]) for i in range(3))
+                w = float(cfg.tilt_bandwidth)
+                a_w = w * w * e_r - 2.0 * w * xd[3:]
+                delta[1:] += b[3:, 1:].T @ a_w
+                info['tilt_error'] = float(np.linalg.norm(e_r - n * (n @ e_r)))
+            tau = tau + jac.T @ (lam_b @ delta)
+            if mode == CONTACT:
+                tau = tau + jac.T @ np.concatenate([-float(f_cmd) * n, np.zeros(3)])
+            info.update(v_n=v_n, lambda_n=float(b[:, 0] @ lam_b[:, 0]), f_cmd=float(f_cmd))
         self.last = info
         clipped = np.clip(tau, -self.tau_max, self.tau_max)
         if np.any(clipped != tau):

@@ -9,7 +9,10 @@ Phases of a trial (``phase`` in the series):
 0. ``hover``: the planner brings the tool above the path start (``hover_clearance`` above the
    table), eq. 1 unchanged, until the hand is within ``hover_tolerance`` and slow, or
    ``hover_timeout`` passed.
-1. ``descend``: the force law's normal velocity loop lowers the tool at ``approach_speed``;
+1. ``descend``: the force law's normal velocity loop lowers the tool at ``approach_speed``,
+   and at ``touch_speed`` for the last ``slow_gap`` above the table top the task gives (the
+   impact at touch is about ``v (sqrt(k m) + c)`` for contact stiffness ``k`` and damping
+   ``c``: 28 N at 2 cm/s);
    the planner's targets descend with it, so the joint reference stays consistent.
 2. ``settle``: from the first sensed touch, the set point ramps to the task's force while the
    reference holds the path start, for ``settle_time``; the surface height seen at the touch
@@ -48,7 +51,9 @@ PHASES = ('hover', 'descend', 'settle', 'stroke', 'done')
 MODE_CODE = {FREE: 0, APPROACH: 1, CONTACT: 2}
 CONTACT_FORCE = 1.0      # N: true normal force that counts as contact in the scores
 FORCE_BAND = 2.0         # N: "back within 2 N of the set point" after a push
-RECOVERY_HOLD = 0.1      # s the force must stay in the band to count as recovered
+RECOVERY_HOLD = 0.25     # s the force must stay in the band to count as recovered
+RECOVERY_SMOOTHING = 0.01  # s, moving mean of the true force for the recovery check (the
+                           # contact-point changes of a sliding finger spike for 1-3 ms)
 SUCCESS = {'force_rms_error_n': 2.0, 'contact_fraction': 0.95, 'path_rms_error_m': 0.01}
 END_TOLERANCE = 0.01     # m: tool centre to path end for 'completed'
 
@@ -58,6 +63,8 @@ class WipeSettings:
     """Runner settings (not in the task file).
 
     :param hover_clearance: tool tip above the table while hovering, m
+    :param slow_gap: tool tip height above the table top below which the descent slows, m
+    :param touch_speed: the slow descent speed, m/s
     :param travel_speed: speed of the planner's target from the start to the hover point, m/s
     :param hover_tolerance: hand distance to the hover point that ends the hover, m
     :param hover_speed: hand speed below which the hover counts as settled, m/s
@@ -68,6 +75,9 @@ class WipeSettings:
         (after ``end_hold``), m
     :param end_timeout: or this long after the reference reached the end, s
     :param planner_costs: the planner's cost list (``wipe_path`` replaces ``pose``)
+    :param desired_blend: the controller's ``desired_blend`` (beta) while wiping: the PD of
+        eq. 1 then holds the hand on the commanded motion against the sliding friction (the
+        reaching default 0.2 let 6 N of friction at 20 N hold the hand 5 cm behind; 0.05: 4 mm)
     :param planner_base_noise: mobile: the planner's base noise std while wiping (the reaching
         config's 0.3 m/s lets the near-greedy update random-walk the base: yaw drifted 0.24
         rad over a 30 cm stroke)
@@ -81,6 +91,8 @@ class WipeSettings:
     """
 
     hover_clearance: float = 0.03
+    slow_gap: float = 0.01
+    touch_speed: float = 0.01
     travel_speed: float = 0.1
     hover_tolerance: float = 0.01
     hover_speed: float = 0.02
@@ -90,6 +102,7 @@ class WipeSettings:
     end_tolerance: float = 0.005
     end_timeout: float = 2.0
     planner_costs: tuple = ('wipe_path', 'equilibrium', 'joint_limits', 'stop', 'velocity')
+    desired_blend: float = 0.05
     planner_base_noise: tuple = (0.05, 0.05, 0.02)
     base_mode: str = 'carriage'
     base_servo: bool = True
@@ -145,6 +158,9 @@ def prepare_configs(task, config=None, mode='hierarchical', overrides=None, sett
         raise ValueError(f'task {task.name!r} is for robot {task.robot!r}, the config for '
                          f'{sim_cfg.robot!r}')
     planner_cfg.mode = mode
+    if settings.desired_blend is not None and not (
+            overrides and 'desired_blend' in overrides.get('hmppi_controller', {})):
+        ctrl_cfg.desired_blend = float(settings.desired_blend)
     costs = list(settings.planner_costs)
     planner_cfg.costs = [c for c in costs if hasattr(planner_cfg, c) or c == 'wipe_path']
     # The wipe_path section is not in PlannerConfig yet (integration): attach it here.
@@ -236,7 +252,7 @@ class WipeRunner:
             period = ctrl_div * dt
             ct = make_computed_torque(world.dynamics_model(), gains_cfg, period)
             law = HybridForceLaw(world.dynamics_model(), ct.kp, ct.kd, robot.tau_max,
-                                 self.force_cfg)
+                                 self.force_cfg, period=period)
             reg = ForceRegulator(self.force_cfg, task.force)
             rec = self._loop(task, world, sensor, planner, term, controller, law, reg, robot,
                              dt, plan_div, ctrl_div, snapshot_dir, on_tick)
@@ -360,6 +376,9 @@ class WipeRunner:
                 break
             s_ref = (profile.arc_at(t - events['stroke_start']) if phase >= 3 else 0.0)
 
+            gap = float(tcp[2]) - task.table.height
+            v_app = fc.approach_speed if gap > st.slow_gap else st.touch_speed
+
             # --- planner
             if k % plan_div == 0:
                 th = t + steps_t
@@ -370,7 +389,7 @@ class WipeRunner:
                     frac = np.clip(st.travel_speed * th / max(travel, 1e-9), 0.0, 1.0)
                     pts = pos0[None] + frac[:, None] * (hover - pos0)[None]
                 elif phase == 1:
-                    z = pos[2] - fc.approach_speed * steps_t
+                    z = pos[2] - v_app * steps_t
                     pts = np.column_stack([np.tile(start_xy, (len(th), 1)), z])
                 else:
                     if phase == 2:
@@ -409,15 +428,15 @@ class WipeRunner:
                 ctrl_ms.append((time.perf_counter() - w0) * 1e3)
             if k % ctrl_div == 0:
                 mode, f_cmd = reg.update(t, f_sensed, ctrl_div * dt)
+                # The law works in the arm base frame (the dynamics model's).
                 if mobile:
                     c, s_ = math.cos(state.base[2]), math.sin(state.base[2])
-                    n_arm = np.array([c * normal_world[0] + s_ * normal_world[1],
-                                      -s_ * normal_world[0] + c * normal_world[1],
-                                      normal_world[2]])
+                    to_arm = np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]])
                 else:
-                    n_arm = normal_world
+                    to_arm = np.eye(3)
                 tau = law.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd, mode,
-                                 n_arm, f_cmd)
+                                 to_arm @ normal_world, f_cmd, approach_speed=v_app,
+                                 rotation=to_arm @ r_ee, rotation_des=to_arm @ rot)
                 if servo is not None and carriage_mode:
                     twist = servo.command(carriage(t)[0], carriage_twist(t)[0], state.base,
                                           ctrl_div * dt)
@@ -485,17 +504,25 @@ def _first(mask):
     return int(idx[0]) if len(idx) else None
 
 
-def force_recovery(t, f, f_d, t_from, band=FORCE_BAND, hold=RECOVERY_HOLD):
+def force_recovery(t, f, f_d, t_from, band=FORCE_BAND, hold=RECOVERY_HOLD,
+                   smoothing=RECOVERY_SMOOTHING):
     """Time from ``t_from`` until the force enters ``f_d +- band`` and stays for ``hold``.
+
+    The force is first smoothed by a ``smoothing`` moving mean.
 
     :param t: ``(N,)`` s
     :param f: ``(N,)`` N
     :param f_d: set point, N
     :param t_from: s
+    :param band: N
+    :param hold: s
+    :param smoothing: s
     :returns: s, or None if it never does within the series
     """
-    ok = np.abs(f - f_d) <= band
     dt = t[1] - t[0] if len(t) > 1 else 1e-3
+    w = max(1, int(round(smoothing / dt)))
+    fs = np.convolve(f, np.ones(w) / w, mode='same') if w > 1 and len(f) >= w else f
+    ok = np.abs(fs - f_d) <= band
     need = max(1, int(round(hold / dt)))
     i0 = int(np.searchsorted(t, t_from))
     run = 0
@@ -585,7 +612,7 @@ def score(rec):
 # Output.
 
 def plot(rec, path):
-    """Force vs time and the path on the table, one PNG.
+    """Force vs time, the path on the table and the cross-track error, one PNG.
 
     :param rec: :class:`WipeRecord`
     :param path: output file
@@ -593,9 +620,11 @@ def plot(rec, path):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
     s = rec.series
     task = rec.task
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    geom = task.geometry
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4), gridspec_kw={'width_ratios': [2.2, 1, 1.4]})
     ax[0].plot(s['t'], s['f_true'], label='contact normal force (truth)', lw=0.8)
     ax[0].plot(s['t'], s['f_sensed'], label='wrist sensor (filtered)', lw=0.6, alpha=0.7)
     ax[0].axhline(task.force, color='k', ls='--', lw=0.8, label='set point')
@@ -607,19 +636,31 @@ def plot(rec, path):
     ax[0].set_xlabel('sim time [s]')
     ax[0].set_ylabel('normal force [N]')
     ax[0].set_ylim(0, max(2.5 * task.force, 5.0))
-    ax[0].legend(fontsize=7)
+    ax[0].legend(fontsize=7, loc='upper left')
+    tab = task.table
+    ax[1].add_patch(Rectangle((tab.position[0] - tab.size[0] / 2, tab.position[1]
+                               - tab.size[1] / 2), tab.size[0], tab.size[1],
+                              color=(0.55, 0.42, 0.3), alpha=0.25))
     p = task.path
     ax[1].plot(p[:, 0], p[:, 1], 'k--', lw=1, label='path')
     on = s['phase'] >= 2
-    ax[1].plot(s['tcp'][on, 0], s['tcp'][on, 1], lw=0.8, label='tool centre (on table)')
+    ax[1].plot(s['tcp'][on, 0], s['tcp'][on, 1], lw=0.8, label='tool centre')
     ax[1].set_aspect('equal')
     ax[1].set_xlabel('x [m]')
     ax[1].set_ylabel('y [m]')
     ax[1].legend(fontsize=7)
+    ax[1].set_title('on the table (top view)', fontsize=8)
+    stroke = s['phase'] >= 2
+    if stroke.any():
+        arc, cross = geom.project(s['tcp'][stroke, :2])
+        ax[2].plot(arc, 1000 * cross, lw=0.8)
+    ax[2].set_xlabel('arc length along the path [m]')
+    ax[2].set_ylabel('cross-track error [mm]')
+    ax[2].set_title('tool centre to path', fontsize=8)
     r = rec.result
-    fig.suptitle(f"{task.name} ({rec.mode}): force RMS {r.get('force_rms_error_n') or 0:.2f} N,"
-                 f" contact {100 * (r.get('contact_fraction') or 0):.1f} %, path RMS "
-                 f"{1000 * (r.get('path_rms_error_m') or 0):.2f} mm", fontsize=9)
+    fig.suptitle(f'{task.name} ({rec.mode}): force RMS {r.get("force_rms_error_n") or 0:.2f} N,'
+                 f' contact {100 * (r.get("contact_fraction") or 0):.1f} %, path RMS '
+                 f'{1000 * (r.get("path_rms_error_m") or 0):.2f} mm', fontsize=9)
     fig.tight_layout()
     fig.savefig(str(path), dpi=110)
     plt.close(fig)
@@ -638,7 +679,14 @@ def main(argv=None):
                     help='add a 0.2 s push at T s')
     ap.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
                     help='ForceControlConfig fields, e.g. force_kp=0.5')
+    ap.add_argument('--override', nargs='*', default=[], metavar='NODE.KEY=JSON',
+                    help='node config override, e.g. hmppi_controller.desired_blend=0.05')
     args = ap.parse_args(argv)
+    overrides = {}
+    for kv in args.override:
+        k, _, v = kv.partition('=')
+        node, _, key = k.partition('.')
+        overrides.setdefault(node, {})[key] = json.loads(v)
     tasks = load_tasks(task_path(args.task))
     fcfg = ForceControlConfig()
     names = {f.name for f in fields(ForceControlConfig)}
@@ -647,7 +695,8 @@ def main(argv=None):
         if k not in names:
             ap.error(f'unknown force setting {k}; known: {sorted(names)}')
         setattr(fcfg, k, float(v))
-    runner = WipeRunner(config=args.config, mode=args.mode, seed=args.seed, force_cfg=fcfg)
+    runner = WipeRunner(config=args.config, mode=args.mode, seed=args.seed, force_cfg=fcfg,
+                        overrides=overrides or None)
     out = Path(args.out) if args.out else None
     if out:
         out.mkdir(parents=True, exist_ok=True)
