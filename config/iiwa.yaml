@@ -63,7 +63,9 @@ hmppi_controller:
     # Kd 40) holds an iiwa posture (DESIGN §7), but a 40 N lateral push on the light flange
     # spins the wrist (joints 5 and 7 at 4-5 rad/s) into a flipped branch it took 11 s or
     # more to leave; w = 40 (Kp 1600, Kd 80) halves that and reaches the compare goals faster
-    # (lock-step, seed 0: 10/10, median 2.84 s vs 3.32 s). w dt = 0.2 < gain_margin 0.3.
+    # (lock-step, seed 0: 10/10, median 2.84 s vs 3.32 s). w dt = 0.2 < gain_margin 0.3. The
+    # price: a zero-order hold of this PD stays stable up to 25 ms without a new command (w =
+    # 20: up to the sim's 50 ms command_timeout), so a starved controller shakes sooner.
     pd_space: acceleration
     pd_bandwidth: 40.0        # rad/s
     desired_blend: 0.2
