@@ -3,6 +3,13 @@
 # Usage: scripts/setup.sh            (or `source scripts/setup.sh` to also activate the venv)
 # Re-runs are cheap: the install is skipped while requirements.txt and setup.py are unchanged.
 set -eo pipefail
+case "${1:-}" in
+  -h|--help)
+    echo "usage: scripts/setup.sh   (or: source scripts/setup.sh)"
+    echo "Create .venv, install requirements.txt (pinned) and this package, Debian chromium."
+    # shellcheck disable=SC2317
+    return 0 2>/dev/null || exit 0 ;;
+esac
 _hmppi_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 _hmppi_venv="${HMPPI_VENV:-$_hmppi_root/.venv}"
 _hmppi_py="${PYTHON:-python3}"
