@@ -668,16 +668,29 @@ class Fuzz:
         return fut.result() if fut.done() else None
 
     def _learn_parameters(self, timeout):
+        """Every node's parameter names and values (the three nodes asked at once)."""
         from rcl_interfaces.srv import GetParameters, ListParameters
+        lists = {n: self.node.create_client(ListParameters, f'/{n}/list_parameters')
+                 for n in NODES}
+        gets = {n: self.node.create_client(GetParameters, f'/{n}/get_parameters')
+                for n in NODES}
+        self.probe.wait(lambda: all(c.service_is_ready() for c in
+                                    list(lists.values()) + list(gets.values())), timeout)
+        futs = {n: c.call_async(ListParameters.Request()) for n, c in lists.items()
+                if c.service_is_ready()}
+        self.probe.wait(lambda: all(f.done() for f in futs.values()), timeout)
+        names = {n: list(f.result().result.names) for n, f in futs.items() if f.done()}
+        gfuts = {}
+        for n, c in gets.items():
+            if names.get(n):
+                req = GetParameters.Request()
+                req.names = names[n]
+                gfuts[n] = c.call_async(req)
+        self.probe.wait(lambda: all(f.done() for f in gfuts.values()), timeout)
         for n in NODES:
-            lc = self.node.create_client(ListParameters, f'/{n}/list_parameters')
-            gc = self.node.create_client(GetParameters, f'/{n}/get_parameters')
-            res = self._call(lc, ListParameters.Request(), timeout)
-            names = list(res.result.names) if res is not None else []
-            req = GetParameters.Request()
-            req.names = names
-            got = self._call(gc, req, timeout) if names else None
-            self.params[n] = dict(zip(names, got.values)) if got is not None else {}
+            f = gfuts.get(n)
+            self.params[n] = dict(zip(names[n], f.result().values)) \
+                if f is not None and f.done() else {}
 
     # ------------------------------------------------------------------ sending
     def _message(self, name, cls):
