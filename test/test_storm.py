@@ -142,15 +142,16 @@ def test_plan_contract(planner, fixed_cfg):
     np.testing.assert_allclose(ref.q[1:], ref.q[:-1] + planner.dt[:, None] * ref.qd[1:],
                                atol=1e-5)
     assert np.abs(ref.qdd).max() <= fixed_cfg.max_acceleration + 1e-6
-    # The single-level command spans one planner period: the planned state 1/rate ahead and
-    # the mean acceleration that reaches its velocity.
+    # The single-level command (held for one planner period) is valid when the torque is
+    # applied: the desired state is the measured start state (the plan's first knot), and the
+    # feed-forward is the velocity change over the period divided by it, read off the knots.
     cmd = plan.command
     period = 1.0 / fixed_cfg.rate
     k = int(np.argmin(np.abs(planner.knot_times - period)))
     assert planner.knot_times[k] == pytest.approx(period)
-    np.testing.assert_allclose(cmd.q_des, ref.q[k], atol=1e-9)
-    np.testing.assert_allclose(cmd.qd_des, ref.qd[k], atol=1e-9)
-    np.testing.assert_allclose(cmd.qdd, ref.qdd[:k].mean(0), atol=1e-5)
+    np.testing.assert_allclose(cmd.q_des, state.q, atol=1e-6)
+    np.testing.assert_allclose(cmd.qd_des, state.qd, atol=1e-6)
+    np.testing.assert_allclose(cmd.qdd, (ref.qd[k] - ref.qd[0]) / period, atol=1e-4)
     np.testing.assert_allclose(cmd.base_twist, np.zeros(3))
     for key in ('cost', 'mean_cost', 'ess', 'compute_ms'):
         assert np.isfinite(plan.info[key])

@@ -41,6 +41,7 @@ from .dynamics import time_grid
 from .mppi import MPPI, TimeShift
 from .rotations import quat_to_matrix, rotation_angle
 from .sampling import KnotNoise
+from .tracking import held_command
 from .types import ControlCommand, Reference
 
 
@@ -297,14 +298,13 @@ class StormPlanner(MPPI):
             twist = acts[0, n:].copy()
         reference = Reference(times=now + self.knot_times, q=q, qd=qd, qdd=qdd, base=base,
                               base_vel=base_vel)
-        # The single-level command is held for one planner period (as STORM integrates its
-        # first action over control_dt = its own period): the planned state one period ahead
-        # and the mean acceleration that gets there, so a zero-order hold of eq. 1 over the
-        # period matches the plan instead of aiming one step ahead for the whole period.
-        q_des, qd_des, _, _ = reference.sample(now + self.command_period)
-        span = min(self.command_period, float(self.knot_times[-1]))
-        command = ControlCommand(qdd=(qd_des - qd0) / span, q_des=q_des.copy(),
-                                 qd_des=qd_des.copy(), base_twist=twist)
+        # The single-level command is held for one planner period (the report's STORM
+        # baseline): eq. 1's desired state is the plan at the time the torque is applied and the
+        # feed-forward the mean planned acceleration over the hold (core/tracking.py), so the
+        # planned motion is applied once (issue 10: the state one period ahead as well counted
+        # it twice).
+        command = held_command(reference, now, self.command_period)
+        command.base_twist = twist
         return reference, command
 
     @staticmethod
