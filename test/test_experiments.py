@@ -275,10 +275,11 @@ def test_experiment_writes_results_report_and_plots(tmp_path, capsys):
     out = tmp_path / 'out'
     assert cli.main(['compare', '--goals', str(goals), '--out', str(out), '--seed', '1',
                      '--no-snapshots']) == 0
-    assert '[compare] trial 2/2' in capsys.readouterr().err
+    assert '[compare] trial 3/3' in capsys.readouterr().err
     data = json.loads((out / 'results.json').read_text())
     assert {'trials', 'summary', 'meta'} <= set(data)
-    assert [t['mode'] for t in data['trials']] == ['single_level', 'hierarchical']
+    assert [t['mode'] for t in data['trials']] == ['single_level', 'single_level_1khz',
+                                                   'hierarchical']
     required = {'mode', 'success', 'time_to_goal_s', 'final_position_error_m',
                 'final_orientation_error_rad', 'max_deviation_m', 'compute_ms_median',
                 'action_interval_ms', 'path_length_m', 'torque_rms', 'goal', 'goal_position',
