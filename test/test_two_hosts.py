@@ -149,7 +149,9 @@ def test_planner_on_the_other_host_reaches_the_goal(tmp_path):
     veth = result['veth']
     assert veth['a']['rx_packets'] > 2000, veth
     assert veth['b']['rx_packets'] > 50, veth
-    assert veth['a']['rx_packets'] == veth['b']['tx_packets']
+    # Both counters are read while traffic still flows: equal up to packets in flight.
+    sent = veth['b']['tx_packets']
+    assert abs(veth['a']['rx_packets'] - sent) <= 0.01 * sent, veth
     lat = result['reference_added_ms']
     assert lat['n'] >= 10 and lat['p50'] is not None
     assert result['reference_age_ms']['n'] >= 10

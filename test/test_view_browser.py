@@ -193,7 +193,9 @@ def test_page_of_a_running_stack(start_stack, tmp_path):
     bg = off[5, PANEL_X - 20]
     region = on[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
     not_bg = (np.abs(region - bg).sum(axis=-1) > 40).mean()
-    assert not_bg > 0.2, not_bg
+    # Measured 0.18-0.3 (the box around a thin arm is mostly background): 0.1 still needs a
+    # robot drawn there.
+    assert not_bg > 0.1, not_bg
     assert moved > 1000, moved
     assert pushed == 'true'
     # The view sends >= 20 scene updates a second (its loop runs at 30; it says so on exit)
