@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from hmppi_ros.core.costs import CostContext, Rollout
-from hmppi_ros.core.force import (APPROACH, CONTACT, ForceControlConfig, ForceRegulator, FREE,
-                                  HybridForceLaw, LowPass, WipePathCost, WipePathCostConfig)
+from hmppi_ros.core.force import (APPROACH, BaseServo, CONTACT, ForceControlConfig, ForceRegulator,
+                                  FREE, HybridForceLaw, LowPass, WipePathCost,
+                                  WipePathCostConfig)
 from hmppi_ros.core.robot import Frames
 
 
@@ -244,3 +245,20 @@ def test_wipe_path_cost_pulls_the_mobile_base_along():
     c = term(_rollout(np.stack([hand, hand]), eye, base)).numpy()
     assert np.allclose(c[0], 0.0)
     assert np.allclose(c[1], [30.0 * 0.03, 30.0 * 0.04 + 10.0 * 0.02])
+
+
+def test_base_servo_feeds_forward_corrects_and_limits():
+    servo = BaseServo(gain=2.0, max_velocity=[0.5, 0.5, 1.57], max_acceleration=[0.5, 0.5, 1.0])
+    # On the schedule: the feed-forward only, reached within the rate limit (0.5 m/s^2 * 0.1 s).
+    v = servo.command([0.0, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.0], 0.1)
+    assert np.allclose(v, [0.0, 0.05, 0.0])
+    # 1 cm behind along world y while facing +90 deg: the correction is along the base's -x.
+    servo = BaseServo(2.0, [0.5, 0.5, 1.57], [10.0, 10.0, 10.0])
+    v = servo.command([0.0, 0.01, math.pi / 2], [0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 2], 0.1)
+    assert np.allclose(v, [0.02, 0.0, 0.0], atol=1e-12)
+    # Heading error wraps: 350 deg ahead is 10 deg behind.
+    v = servo.command([0.0, 0.0, math.radians(350)], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0)
+    assert v[2] == pytest.approx(2.0 * math.radians(-10))
+    # Velocity limits hold whatever the error.
+    v = servo.command([5.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0)
+    assert v[0] == pytest.approx(0.5)

@@ -235,6 +235,8 @@ class WipeRunner:
         world = World(sim_cfg)
         try:
             table = add_table(world, task.table)
+            if snapshot_dir is not None:
+                draw_path(world, task)
             sensor = ContactSensor(world, robot.ft_link, [table])
             planner = StormPlanner(planner_cfg)
             term = next(t for t in planner.terms if getattr(t, 'name', '') == 'wipe_path')
@@ -331,7 +333,7 @@ class WipeRunner:
         twist = np.zeros(3)
         cmd = None
         normal_world = np.array([0.0, 0.0, 1.0])
-        snap_times = []
+        snapshots = []
         prev_pos = None
         reference = None
         servo = (BaseServo(st.base_gain, robot.base.max_velocity, st.base_acceleration)
@@ -463,8 +465,11 @@ class WipeRunner:
             rec['s_ref'][k] = s_ref
             rec['ref_xy'][k] = geom.point_at(s_ref) if phase >= 2 else start_xy
             rec['bad_contacts'][k] = bad
-            if snapshot_dir is not None and phase >= 3 and not snap_times:
-                snap_times.append(t)
+            if snapshot_dir is not None and phase >= 3:
+                # Stroke start, middle and end.
+                due = events['stroke_start'] + profile.duration * len(snapshots) / 2.0
+                if len(snapshots) < 3 and t >= due:
+                    snapshots.append(self._snapshot(world, snapshot_dir, task, len(snapshots)))
             world.step(tau, twist if mobile else None)
             n = k + 1
             if on_tick is not None:
@@ -479,7 +484,48 @@ class WipeRunner:
                                 float(np.median(planner_ms)) if planner_ms else None,
                                 'controller_ms_median': float(np.median(ctrl_ms))
                                 if ctrl_ms else None, 'profile_duration_s': profile.duration,
-                                'path_length_m': geom.length})
+                                'path_length_m': geom.length, 'snapshots': snapshots})
+
+    @staticmethod
+    def _snapshot(world, folder, task, index):
+        """Render the scene to ``folder/<task>_<index>.png`` (TinyRenderer, headless)."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f'{task.name}_{index}.png'
+        centre = task.path.mean(axis=0)
+        span = float(np.ptp(task.path, axis=0).max())
+        world.render_png(str(path), target=[float(centre[0]), float(centre[1]),
+                                            task.table.height + 0.1],
+                         distance=1.0 + 1.2 * span, yaw=60.0, pitch=-30.0)
+        return str(path)
+
+
+def draw_path(world, task, width=0.006, color=(0.1, 0.6, 0.9, 1.0)):
+    """Draw the task's path on the table for the snapshots: visual-only boxes (no collision
+    shape, no mass, so nothing touches them).
+
+    :param world: the :class:`~hmppi_ros.sim.world.World`
+    :param task: :class:`~hmppi_ros.core.task.WipeTask`
+    :param width: stripe width, m
+    :param color: RGBA
+    :returns: the PyBullet body ids
+    """
+    import pybullet as pb
+    cid = world.client_id
+    bodies = []
+    for a, b in zip(task.path[:-1], task.path[1:]):
+        d = b - a
+        length = float(np.linalg.norm(d))
+        yaw = math.atan2(d[1], d[0])
+        shape = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[length / 2, width / 2, 0.0005],
+                                     rgbaColor=list(color), physicsClientId=cid)
+        mid = (a + b) / 2.0
+        bodies.append(pb.createMultiBody(
+            baseMass=0.0, baseVisualShapeIndex=shape,
+            basePosition=[float(mid[0]), float(mid[1]), task.table.height + 0.0006],
+            baseOrientation=[0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)],
+            physicsClientId=cid))
+    return bodies
 
 
 def base_reference(ref, t):
@@ -605,6 +651,8 @@ def score(rec):
         })
     out['pushes'] = pushes
     out.update({k: v for k, v in rec.info.items() if not isinstance(v, (list, dict))})
+    if rec.info.get('snapshots'):
+        out['snapshots'] = list(rec.info['snapshots'])
     return out
 
 
@@ -679,6 +727,7 @@ def main(argv=None):
                     help='add a 0.2 s push at T s')
     ap.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
                     help='ForceControlConfig fields, e.g. force_kp=0.5')
+    ap.add_argument('--snapshots', action='store_true', help='render stroke start/middle/end')
     ap.add_argument('--override', nargs='*', default=[], metavar='NODE.KEY=JSON',
                     help='node config override, e.g. hmppi_controller.desired_blend=0.05')
     args = ap.parse_args(argv)
@@ -707,7 +756,8 @@ def main(argv=None):
         if args.push is not None:
             from ..core.task import TaskPush
             task = replace(task, pushes=[TaskPush(args.push[0], tuple(args.push[1:]), 0.2)])
-        rec = runner.run(task, trial_index=i)
+        rec = runner.run(task, trial_index=i,
+                         snapshot_dir=(out / 'snapshots') if out and args.snapshots else None)
         results.append(rec.result)
         print(json.dumps({k: v for k, v in rec.result.items() if k != 'pushes'}, default=float))
         if rec.result.get('pushes'):
