@@ -59,14 +59,13 @@ hmppi_controller:
       progress_weight: 1.0
       velocity_weight: 2.0
       path_smoothing: 0.02    # rad
-    # Eq. 1 through the mass matrix, Kp = w^2, Kd = 2 w (rad/s^2 per rad). w = 20 (Kp 400,
-    # Kd 40) holds an iiwa posture (DESIGN §7), but a 40 N lateral push on the light flange
-    # spins the wrist (joints 5 and 7 at 4-5 rad/s) into a flipped branch it took 11 s or
-    # more to leave; w = 40 (Kp 1600, Kd 80) halves that and reaches the compare goals faster
-    # (lock-step, seed 0: 10/10, median 2.84 s vs 3.32 s). w dt = 0.2 < gain_margin 0.3. The
-    # price: a zero-order hold of this PD stays stable up to 25 ms without a new command (w =
-    # 20: up to the sim's 50 ms command_timeout), so a starved controller shakes sooner.
+    # Eq. 1 through the mass matrix, Kp = w^2, Kd = 2 w (rad/s^2 per rad): w = 20 (Kp 400,
+    # Kd 40) holds an iiwa posture (DESIGN §7) and its zero-order hold stays stable for up to
+    # the sim's 50 ms command_timeout without a new command. w = 40 reached the lock-step goals
+    # faster (compare median 2.84 s vs 3.32 s, lateral 40 N pushes in 8 s instead of 11 s or a
+    # wrist flip), but is stable only up to 25 ms holds: under load a controller stalled at
+    # 31 Hz threw the arm down in the ROS stack (scripts/run.sh iiwa, load average 15).
     pd_space: acceleration
-    pd_bandwidth: 40.0        # rad/s
+    pd_bandwidth: 20.0        # rad/s
     desired_blend: 0.2
     desired_max_error: 0.05   # rad

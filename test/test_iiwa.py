@@ -34,16 +34,16 @@ def test_iiwa_config_names_the_robot_and_takes_its_facts():
     np.testing.assert_allclose(sim.initial_q, [0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0])
     assert sim.push.link == 'lbr_iiwa_link_7'
     assert len(planner.noise_std) == len(ctrl.noise_std) == 7
-    # The tuned gains live in the config: eq. 1 through M with w = 40 rad/s at 200 Hz.
-    assert (ctrl.pd_space, ctrl.pd_bandwidth, ctrl.rate) == ('acceleration', 40.0, 200.0)
+    # The tuned gains live in the config: eq. 1 through M with w = 20 rad/s at 200 Hz.
+    assert (ctrl.pd_space, ctrl.pd_bandwidth, ctrl.rate) == ('acceleration', 20.0, 200.0)
 
 
 def test_iiwa_holds_its_ready_pose():
     # The goal is the start pose: the stack must keep the hand still under gravity.
     p, quat, _ = ee_pose_of(IIWA.ready_q, robot=IIWA)
     rec = runner().run(Goal(list(p), list(quat), name='hold'), timeout=1.0, stop_on_reach=False)
-    assert rec.info['gains']['kp'] == pytest.approx([1600.0] * 7)  # w^2
-    assert rec.info['gains']['kd'] == pytest.approx([80.0] * 7)    # 2 w
+    assert rec.info['gains']['kp'] == pytest.approx([400.0] * 7)  # w^2
+    assert rec.info['gains']['kd'] == pytest.approx([40.0] * 7)  # 2 w
     drift = np.linalg.norm(rec.series['ee_pos'] - p, axis=1)
     assert drift.max() < 0.005, drift.max()
     assert rec.series['pos_err'][-1] < 0.002
