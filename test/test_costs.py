@@ -199,6 +199,9 @@ def test_cost_manager_sums_and_reports_shares_by_hand():
     assert manager.shares(1, torch.tensor([1.0, 0.5], dtype=F64)) == pytest.approx(shares)
     assert manager.shares(0) == {'equilibrium': 0.0, 'velocity': 0.0}, 'zero total'
     assert CostManager([]).shares(0) == {}
+    untracked = CostManager(terms, track=False)
+    torch.testing.assert_close(untracked(rollout(k=2, h=2, q=q, qd=qd)), c)
+    assert untracked.shares(1) == {}
 
 
 def test_joint_limits_come_from_the_robot_description():

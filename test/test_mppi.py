@@ -24,12 +24,14 @@ N = FIXED.n_joints
 READY = np.asarray(FIXED.ready_q)
 
 
-def core(k=3, h=2, beta=1.0, alpha=1.0, discount=None, bounds=None, shift='hold', dt=None):
+def core(k=3, h=2, beta=1.0, alpha=1.0, discount=None, bounds=None, shift='hold', dt=None,
+         layout='joint'):
     """A bare core (no cost terms) on the fixed robot, float64."""
     cfg = SimpleNamespace(num_samples=k, temperature=beta, step_size_mean=alpha, costs=[],
                           arm_mount=list(FIXED.arm_mount), dtype='float64', device='cpu')
     m = MPPI(cfg, FIXED, dt if dt is not None else [0.1] * h,
-             bounds if bounds is not None else [1.0] * N, discount=discount, shift=shift)
+             bounds if bounds is not None else [1.0] * N, discount=discount, shift=shift,
+             layout=layout)
     m.reset_warm_start()
     return m
 
@@ -78,6 +80,22 @@ def test_temperature_and_step_size_and_discount():
     assert up.ess == pytest.approx(2.0)
 
 
+def test_sample_major_layout_updates_like_the_joint_major_one():
+    # Same samples in both layouts: same weights and the same blended mean, transposed.
+    j = core(beta=1.0, alpha=0.5)
+    s = core(beta=1.0, alpha=0.5, layout='sample')
+    assert j.mean.shape == (N, 2) and s.mean.shape == (2, N) and s.actions.shape == (3, 2, N)
+    a = torch.arange(N * 3 * 2, dtype=F64).reshape(N, 3, 2)
+    costs = per_step([0.0, math.log(2.0), math.log(4.0)])
+    uj, us = j.update(a, costs), s.update(a.permute(1, 2, 0).contiguous(), costs)
+    torch.testing.assert_close(uj.weights, us.weights)
+    torch.testing.assert_close(s.mean, j.mean.T)
+    # By hand for joint 0, step 0: 0.5 * (4/7 * 0 + 2/7 * 2 + 1/7 * 4) = 0.5 * 8/7.
+    assert float(s.mean[0, 0]) == pytest.approx(4 / 7, rel=1e-12)
+    with pytest.raises(ValueError, match='layout'):
+        core(layout='diagonal')
+
+
 # ------------------------------------------------------------------------------------------
 # Bounds.
 
@@ -89,6 +107,12 @@ def test_bound_runs_and_clamp():
     m.clamp_(a)
     assert a[:N - 1, 0].eq(2.0).all() and a[:N - 1, 1].eq(-2.0).all()
     assert float(a[N - 1, 0]) == 0.5 and float(a[N - 1, 1]) == -0.5
+    s = core(k=2, h=1, bounds=[2.0] * (N - 1) + [0.5], layout='sample')
+    b = torch.full((2, 1, N), 3.0, dtype=F64)
+    s.clamp_(b)
+    assert b[..., :N - 1].eq(2.0).all() and b[..., N - 1].eq(0.5).all()
+    u = core(k=2, h=1, bounds=[2.0] * N, layout='sample')
+    assert u.clamp_(torch.full((2, 1, N), -3.0, dtype=F64)).eq(-2.0).all()
     with pytest.raises(ValueError, match='action bounds'):
         core(bounds=[1.0] * (N + 1))
 
@@ -102,21 +126,29 @@ def test_hold_shift_on_a_hand_made_nonuniform_grid():
     ts = TimeShift([0.1, 0.1, 0.2, 0.4], 'hold', dtype=F64)
     x = torch.tensor([[0.0, 10.0, 20.0, 30.0]], dtype=F64)
     op = ts.operator(0.12)
-    np.testing.assert_array_equal(TimeShift.apply(op, x).numpy(), [[10.0, 20.0, 30.0, 30.0]])
+    np.testing.assert_array_equal(ts.apply(op, x).numpy(), [[10.0, 20.0, 30.0, 30.0]])
     # 0.01 s moves no midpoint past a knot: nothing changes (and no copy is made).
     assert ts.operator(0.01) is None and ts.operator(0.0) is None
-    assert TimeShift.apply(None, x) is x
+    assert ts.apply(None, x) is x
 
 
 def test_interpolating_shift_on_a_uniform_grid():
     ts = TimeShift([0.1] * 4, 'interpolate', dtype=F64)
     x = torch.tensor([[0.0, 10.0, 20.0, 30.0], [1.0, 1.0, 1.0, 5.0]], dtype=F64)
     # Half a step: each step averages itself and the next; the last one holds.
-    np.testing.assert_allclose(TimeShift.apply(ts.operator(0.05), x).numpy(),
+    np.testing.assert_allclose(ts.apply(ts.operator(0.05), x).numpy(),
                                [[5.0, 15.0, 25.0, 30.0], [1.0, 1.0, 3.0, 5.0]], atol=1e-12)
     # 1.25 steps: x at 1.25, 2.25, 3, 3.
-    np.testing.assert_allclose(TimeShift.apply(ts.operator(0.125), x)[0].numpy(),
+    np.testing.assert_allclose(ts.apply(ts.operator(0.125), x)[0].numpy(),
                                [12.5, 22.5, 30.0, 30.0], atol=1e-12)
+    # The same shift on (H, A) sequences (the sample-major layout), and the hold shift too.
+    tt = TimeShift([0.1] * 4, 'interpolate', dtype=F64, steps_first=True)
+    y = tt.apply(tt.operator(0.05), x.T.contiguous())
+    np.testing.assert_allclose(y.T.numpy(), [[5.0, 15.0, 25.0, 30.0], [1.0, 1.0, 3.0, 5.0]],
+                               atol=1e-12)
+    th = TimeShift([0.1, 0.1, 0.2, 0.4], 'hold', dtype=F64, steps_first=True)
+    np.testing.assert_array_equal(th.apply(th.operator(0.12), x[:1].T.contiguous())[:, 0],
+                                  [10.0, 20.0, 30.0, 30.0])
     with pytest.raises(ValueError, match='uniform'):
         TimeShift([0.1, 0.2], 'interpolate')
     with pytest.raises(ValueError, match='mode'):

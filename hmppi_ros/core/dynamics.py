@@ -100,8 +100,8 @@ class Integrator:
         self.horizon = len(dt64)
         # Sample-major steps: one scalar when the grid is uniform (then ``x0 + dt * cumsum``,
         # one kernel per quantity), else a (H, 1) column.
-        uniform = bool(torch.all(dt64 == dt64[0]))
-        self._step = float(dt64[0]) if uniform else self.dt[:, None]
+        self._uniform = bool(torch.all(dt64 == dt64[0]))
+        self._step = float(dt64[0]) if self._uniform else self.dt[:, None]
 
     def arm(self, q0, qd0, qdd):
         """Roll out the arm from one state under ``K`` acceleration sequences (eq. 4-5).
@@ -193,7 +193,7 @@ class Integrator:
         n = actions.shape[-1] - self.n_base
         step = self._step
         qdd = actions[..., :n]
-        if isinstance(step, float):
+        if self._uniform:
             qd = torch.add(qd0, torch.cumsum(qdd, 1), alpha=step)
             q = torch.add(q0, torch.cumsum(qd, 1), alpha=step)
         else:
@@ -202,7 +202,7 @@ class Integrator:
         out = Rollout(q=q, qd=qd, qdd=qdd, dt=self.dt)
         if self.mobile:
             twist = actions[..., n:]
-            if isinstance(step, float):
+            if self._uniform:
                 yaw_end = torch.add(base0[2], torch.cumsum(twist[..., 2], 1), alpha=step)
                 yaw = yaw_end - step * twist[..., 2]       # heading during each step
                 c, s = torch.cos(yaw), torch.sin(yaw)

@@ -13,6 +13,7 @@ from the previous desired state and blended towards the measurement), the yaw br
 mobile base and the smoothing of the base command (see :class:`EnergyController`).
 """
 
+import math
 import time
 
 import numpy as np
@@ -72,10 +73,9 @@ class EnergyController(MPPI):
         self.nu = self.n_act
         self.period = 1.0 / float(cfg.rate)
         self.energy = next((t for t in self.terms if isinstance(t, EnergyCost)), None)
-        # Sampling std (A,); the noise is drawn (K, H, A), the order of the sample buffer.
+        # Sampling std (A,); the noise is drawn (K, H, A), the layout of the sample buffer.
         self.noise_std = torch.as_tensor(std, **self._opts)
         self._noise = torch.empty(self.K, self.H, self.nu, **self._opts)
-        self._buffer = self.actions.permute(1, 2, 0)          # (K, H, A) contiguous
         self._gen = torch.Generator(device=self.device)
         self._qd_max = np.asarray(robot.qd_max, dtype=np.float64)
         self._base_acc = np.asarray(getattr(cfg, 'base_max_acceleration', [np.inf] * 3), float)
@@ -180,7 +180,7 @@ class EnergyController(MPPI):
         n = self.n_joints
         q_meas = np.asarray(state.q, dtype=np.float64)
         qd_meas = np.asarray(state.qd, dtype=np.float64)
-        if q_meas.shape != (n,) or qd_meas.shape != (n,):
+        if len(q_meas) != n or len(qd_meas) != n:
             raise ValueError(f'state needs {n} joint positions and velocities')
         if self._last_time is not None:
             if state.time < self._last_time:
@@ -195,7 +195,7 @@ class EnergyController(MPPI):
             yaw = self._measured_yaw(state.base[2])
             base_meas = np.array([state.base[0], state.base[1], yaw], dtype=np.float64)
         x = np.concatenate([q_meas, qd_meas, base_meas] if self.mobile else [q_meas, qd_meas])
-        if not np.isfinite(x).all():
+        if not math.isfinite(x @ x):       # one dot product: any NaN or inf (or > 1e154)
             raise ValueError('state is not finite')
         if self.reference is None:
             z = np.zeros((1, n))
@@ -211,14 +211,14 @@ class EnergyController(MPPI):
         x0 = torch.as_tensor(x, **self._opts)
         q0, qd0 = x0[:n], x0[n:2 * n]
         base0 = x0[2 * n:] if self.mobile else None
-        # Gaussian samples around the mean, joint-major; sample 0 is the mean itself.
+        # Gaussian samples (K, H, A) around the (H, A) mean; sample 0 is the mean itself.
         self._noise.normal_(generator=self._gen)
         self._noise[0].zero_()
-        torch.addcmul(self.mean.T, self._noise, self.noise_std, out=self._buffer)
-        actions = self.clamp_(self.actions)
+        actions = self.clamp_(torch.addcmul(self.mean, self._noise, self.noise_std,
+                                            out=self.actions))
         costs, _ = self.evaluate(actions, q0, qd0, base0)
         up = self.update(actions, costs)
-        u0 = self.mean[:, 0].cpu().numpy().astype(np.float64)
+        u0 = self.mean[0].cpu().numpy().astype(np.float64)
 
         qdd = u0[:n].copy()
         q_des, qd_des = self._desired(q_meas, qd_meas, elapsed)
@@ -251,8 +251,8 @@ class EnergyController(MPPI):
         self._twist = out
         n = self.n_joints
         if self._base_static:
-            self.mean[n:] = 0.0
-        self.mean[n:, 0] = torch.as_tensor(out, **self._opts)
+            self.mean[:, n:] = 0.0
+        self.mean[0, n:] = torch.as_tensor(out, **self._opts)
         return out.copy()
 
     def _desired(self, q, qd, elapsed):

@@ -21,12 +21,13 @@
    (:attr:`MPPI.nonfinite_resets`). Each step's info carries ``nonfinite_resets`` (cumulative)
    and ``nonfinite_samples`` (this step's count).
 
-Samples are always seen as ``(A, K, H)`` (:attr:`MPPI.actions`). The planner's buffer is
-*joint-major* (each action dimension's samples and steps contiguous; see
-:class:`~hmppi_ros.core.dynamics.Integrator` for why); the controller's (``H = 2``) is
-*sample-major* ``(K, H, A)`` underneath: at that size the integrator's prefix sums need no
-layout copy and the blend ``sum_k w_k u_k`` is one matrix-vector product on a ``(K, H*A)``
-view instead of a batched product (measured 4 us against 56 us at ``K = 500``). What differs
+Two memory layouts, fixed at construction (``layout``): the planner's is *joint-major*,
+samples :attr:`MPPI.actions` ``(A, K, H)`` and mean ``(A, H)`` (each action dimension's samples
+and steps contiguous; see :class:`~hmppi_ros.core.dynamics.Integrator` for why); the
+controller's (``H = 2``) is *sample-major*, samples ``(K, H, A)`` and mean ``(H, A)``: at that
+size the integrator's prefix sums need no layout copy, the blend ``sum_k w_k u_k`` and eq. 25
+are one fused matrix-vector product on a ``(K, H*A)`` view (the joint-major blend is a batched
+product: 56 us against 4 us at ``K = 500``) and nothing is transposed per step. What differs
 stays in the subclasses: :class:`~hmppi_ros.core.storm.StormPlanner` draws Halton knot noise,
 keeps the previous best and parks the base; :class:`~hmppi_ros.core.energy.EnergyController`
 draws Gaussian noise, integrates eq. 1's desired state and smooths the base command.
@@ -98,12 +99,15 @@ class TimeShift:
     :param mode: ``hold`` or ``interpolate``
     :param dtype: torch dtype
     :param device: torch device
+    :param steps_first: the sequences are ``(H, A)`` (the sample-major layout) instead of
+        ``(A, H)``: the matrix is kept as ``S`` and applied as ``S x``, else as ``S^T`` and
+        ``x S^T``
     :raises ValueError: unknown mode, or ``interpolate`` on a non-uniform grid
     """
 
     CACHE = 64
 
-    def __init__(self, dt, mode='hold', dtype=torch.float32, device='cpu'):
+    def __init__(self, dt, mode='hold', dtype=torch.float32, device='cpu', steps_first=False):
         dt = np.asarray(dt, dtype=float)
         self.horizon = len(dt)
         self.knot_times = np.concatenate([[0.0], np.cumsum(dt)])
@@ -115,13 +119,15 @@ class TimeShift:
             raise ValueError('the interpolating time shift needs a uniform grid')
         self.mode = mode
         self.dt = float(dt[0])
+        self.steps_first = bool(steps_first)
         self._cache = {}
 
     def operator(self, elapsed):
         """Return the shift for ``elapsed`` seconds: None (nothing moves), an index or a matrix.
 
         :param elapsed: seconds since the previous call
-        :returns: None, ``(H,)`` long tensor (hold) or ``(H, H)`` tensor ``S^T`` (interpolate)
+        :returns: None, ``(H,)`` long tensor (hold) or ``(H, H)`` tensor: ``S^T`` (interpolate),
+            ``S`` when ``steps_first``
         """
         if elapsed <= 0.0:
             return None
@@ -143,36 +149,23 @@ class TimeShift:
                 s[i, j] += 1.0 - f
                 if f > 0:
                     s[i, j + 1] += f
-            m = torch.as_tensor(s.T.copy(), **self._opts)
+            m = torch.as_tensor(s if self.steps_first else s.T.copy(), **self._opts)
             if len(self._cache) < self.CACHE:
                 self._cache[key] = m
         return m
 
-    @staticmethod
-    def apply(op, x):
-        """Shift one ``(A, H)`` sequence with an :meth:`operator` (None: unchanged).
+    def apply(self, op, x):
+        """Shift one sequence with an :meth:`operator` (None: unchanged).
 
         :param op: result of :meth:`operator`
-        :param x: ``(A, H)`` tensor
-        :returns: the shifted ``(A, H)`` tensor (``x`` itself when ``op`` is None)
+        :param x: ``(A, H)`` tensor, ``(H, A)`` when ``steps_first``
+        :returns: the shifted sequence (``x`` itself when ``op`` is None)
         """
         if op is None:
             return x
-        if op.dtype == torch.long:
-            return x[:, op]
-        return x @ op
-
-
-def _weighted_sample_major(w, actions):
-    """``sum_k w_k u_k`` as ``(A, H)`` for an ``(A, K, H)`` view of a ``(K, H, A)`` buffer.
-
-    :param w: ``(K,)`` weights
-    :param actions: ``(A, K, H)`` view whose ``permute(1, 2, 0)`` is contiguous
-    :returns: ``(A, H)`` (a transposed view of one matrix-vector product)
-    """
-    s = actions.permute(1, 2, 0)
-    k, h, a = s.shape
-    return (w @ s.reshape(k, h * a)).view(h, a).T
+        if self.steps_first:
+            return x[op] if self.mode == 'hold' else op @ x
+        return x[:, op] if self.mode == 'hold' else x @ op
 
 
 @dataclass
@@ -211,18 +204,21 @@ class MPPI:
     :param discount: ``gamma`` of eq. 19, or None for a plain sum over the steps
     :param shift: :class:`TimeShift` mode
     :param std: ``(A, H)`` initial sampling std (the covariance blend adapts it), or None
-    :param update_cov: blend the covariance (eq. 26)
+    :param update_cov: blend the covariance (eq. 26; joint-major layout only)
     :param step_size_cov: ``alpha_sigma``
     :param min_std: floor of the adapted std
     :param kinematics: build the forward kinematics even when no cost term needs it
     :param compile_fk: ``torch.compile`` the batched forward kinematics
-    :param layout: memory order of the sample buffer under the ``(A, K, H)`` view:
-        ``joint`` (``(A, K, H)`` contiguous) or ``sample`` (``(K, H, A)`` contiguous)
+    :param layout: ``joint`` (samples ``(A, K, H)``, mean ``(A, H)``) or ``sample`` (samples
+        ``(K, H, A)``, mean ``(H, A)``), all contiguous
+    :param keep_rollouts: keep the last rollout and each term's costs by reference (for
+        :meth:`sample_hands` and :meth:`~hmppi_ros.core.costs.CostManager.shares`); off, the
+        allocator reuses every step's buffers at once (the 200 Hz controller)
     """
 
     def __init__(self, cfg, robot, dt, bounds, discount=None, shift='hold', std=None,
                  update_cov=False, step_size_cov=0.0, min_std=0.0, kinematics=False,
-                 compile_fk=False, layout='joint'):
+                 compile_fk=False, layout='joint', keep_rollouts=False):
         self.cfg = cfg
         self.robot = robot
         self.mobile = robot.mobile
@@ -236,11 +232,13 @@ class MPPI:
         self.horizon = len(self.dt)
         self.knot_times = np.concatenate([[0.0], np.cumsum(self.dt)])
         self.integrator = Integrator(self.dt, self.mobile, **self._opts)
-        self.time_shift = TimeShift(self.dt, shift, **self._opts)
+        self._sample_major = layout == 'sample'
+        self.time_shift = TimeShift(self.dt, shift, steps_first=self._sample_major, **self._opts)
 
         mount = tuple(getattr(cfg, 'arm_mount', None) or robot.arm_mount)
         ctx = CostContext(robot, self.dtype, self.device, self.integrator.dt, arm_mount=mount)
-        self.costs = CostManager(build_costs(cfg.costs, cfg, ctx))
+        self.keep_rollouts = bool(keep_rollouts)
+        self.costs = CostManager(build_costs(cfg.costs, cfg, ctx), track=self.keep_rollouts)
         self.terms = self.costs.terms
         self.needs_ee = self.costs.needs_ee
         self.kinematics = None
@@ -261,20 +259,29 @@ class MPPI:
             float(discount) ** np.arange(self.horizon), **self._opts)
         self.beta = float(cfg.temperature)
         self.alpha_mu = float(cfg.step_size_mean)
+        # 0-dim tensors: the same float arithmetic as Python scalars without converting a
+        # scalar per op in the hot loop.
+        self._neg_beta = torch.tensor(-self.beta, **self._opts)
+        self._alpha = torch.tensor(self.alpha_mu, **self._opts)
+        self._keep = torch.tensor(1.0 - self.alpha_mu, **self._opts)
+        self._keep_f = 1.0 - self.alpha_mu
         self.update_cov = bool(update_cov)
         self.alpha_sigma = float(step_size_cov)
         self.min_std = float(min_std)
         self.init_std = None if std is None else torch.as_tensor(std, **self._opts)
-        shape = (self.n_act, self.num_samples, self.horizon)
-        self._sample_major = layout == 'sample'
+        a, k, h = self.n_act, self.num_samples, self.horizon
         if layout == 'joint':
-            self.actions = torch.empty(shape, **self._opts)
-            self._weighted = torch.matmul
+            self.actions = torch.empty(a, k, h, **self._opts)
+            self._blend = self._blend_joint_major
         elif layout == 'sample':
-            self.actions = torch.empty(shape[1:] + shape[:1], **self._opts).permute(2, 0, 1)
-            self._weighted = _weighted_sample_major
+            if self.update_cov:
+                raise ValueError('update_cov needs the joint-major layout')
+            self.actions = torch.empty(k, h, a, **self._opts)
+            self._blend = self._blend_sample_major
         else:
             raise ValueError(f'unknown sample layout "{layout}"')
+        # One bound for every action dimension: one clamp on the whole buffer.
+        self._one_bound = self._bound_runs[0][2] if len(self._bound_runs) == 1 else None
         self.nonfinite_resets = 0
         self._last = None          # (rollout, q0, base0, total) of the last iteration
 
@@ -282,49 +289,55 @@ class MPPI:
 
     def reset_warm_start(self):
         """Zero the mean; restore the initial std. Subclasses add their own warm state."""
-        self.mean = torch.zeros(self.n_act, self.horizon, **self._opts)
+        if self._sample_major:
+            self.mean = torch.zeros(self.horizon, self.n_act, **self._opts)
+        else:
+            self.mean = torch.zeros(self.n_act, self.horizon, **self._opts)
         if self.init_std is not None:
             self.std = self.init_std.clone()
 
     def shift(self, elapsed):
         """Move the warm start forward by ``elapsed`` seconds (:class:`TimeShift`).
 
-        Subclasses that keep more ``(A, H)`` sequences shift them with
-        :meth:`shift_operator` and :meth:`TimeShift.apply`.
+        Subclasses that keep more ``(A, H)`` sequences shift them with the returned operator
+        and ``self.time_shift.apply``.
 
         :param elapsed: seconds since the previous call
         :returns: the operator used (None when nothing moved)
         """
-        op = self.time_shift.operator(elapsed)
-        self.mean = TimeShift.apply(op, self.mean)
+        ts = self.time_shift
+        op = ts.operator(elapsed)
+        self.mean = ts.apply(op, self.mean)
         if self.update_cov:
-            self.std = TimeShift.apply(op, self.std)
+            self.std = ts.apply(op, self.std)
         return op
 
     # ------------------------------------------------------------------ hot path
 
     def clamp_(self, actions):
-        """Clamp a joint-major ``(A, K, H)`` buffer to the action bounds, in place.
+        """Clamp the sample buffer to the action bounds, in place.
 
-        :param actions: ``(A, K, H)`` tensor
+        :param actions: :attr:`actions` (``(A, K, H)`` joint-major, ``(K, H, A)`` sample-major)
         :returns: ``actions``
         """
+        if self._one_bound is not None:
+            return actions.clamp_(-self._one_bound, self._one_bound)
         for start, stop, b in self._bound_runs:
-            actions[start:stop].clamp_(-b, b)
+            part = actions[..., start:stop] if self._sample_major else actions[start:stop]
+            part.clamp_(-b, b)
         return actions
 
     def evaluate(self, actions, q0, qd0, base0=None):
         """Roll out joint-major action sequences and return their per-step costs.
 
-        :param actions: ``(A, K, H)`` actions, :attr:`actions` or a view of the same layout
+        :param actions: :attr:`actions` (or a tensor of the same layout)
         :param q0: ``(n,)`` joint positions, rad
         :param qd0: ``(n,)`` joint velocities, rad/s
         :param base0: ``(3,)`` base pose ``x, y, yaw`` (mobile only)
         :returns: ``(costs (K, H), rollout)``
         """
         if self._sample_major:
-            rollout = self.integrator.rollout_sample_major(q0, qd0, actions.permute(1, 2, 0),
-                                                           base0)
+            rollout = self.integrator.rollout_sample_major(q0, qd0, actions, base0)
         else:
             rollout = self.integrator.rollout_joint_major(q0, qd0, actions, base0)
         if self.needs_ee:
@@ -332,30 +345,32 @@ class MPPI:
             q = state_rows(rollout.q) if rollout.q_jm is None else rollout.q_jm.reshape(
                 self.n_joints, -1).T
             rollout.ee = self._fk(q, base)
-        self._last = (rollout, q0, base0, None)
+        if self.keep_rollouts:
+            self._last = (rollout, q0, base0, None)
         return self.costs(rollout), rollout
 
     def update(self, actions, costs):
         """Weight the samples and blend the mean (eq. 19, 25-27), behind the non-finite guard.
 
-        :param actions: ``(A, K, H)`` the evaluated actions
+        :param actions: the evaluated :attr:`actions`
         :param costs: ``(K, H)`` their per-step costs
         :returns: :class:`Update`
         """
         total = costs @ self.gamma if self.gamma is not None else costs.sum(-1)   # eq. 19
-        w = torch.softmax(total / -self.beta, dim=0)                              # eq. 27
+        w = torch.softmax(total / self._neg_beta, dim=0)                          # eq. 27
         ess = 1.0 / float(torch.dot(w, w))
-        lo, hi = (float(v) for v in torch.aminmax(total))
+        extremes = torch.aminmax(total)
+        lo = extremes.min.item()
         bad = 0
-        if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(ess)):
+        # One check for all three: a NaN anywhere, or -inf + inf, makes the sum non-finite.
+        if not math.isfinite(lo + extremes.max.item() + ess):
             w, ess, lo, bad = self._guarded_weights(total)
             if w is None:
                 self.nonfinite_resets += 1
                 self.reset_warm_start()
                 self._keep_total(total)
                 return Update(torch.zeros_like(total), total, 0.0, lo, bad, True)
-        weighted = self._weighted(w, actions)                   # (A, H): sum_k w_k u_k
-        self.mean = ((1.0 - self.alpha_mu) * self.mean).add_(self.alpha_mu * weighted)  # eq. 25
+        self.mean = self._blend(w, actions)                                       # eq. 25
         if self.update_cov:                                     # eq. 26, diagonal per step
             d = actions - self.mean[:, None]
             var = torch.matmul(w, d * d)
@@ -364,9 +379,35 @@ class MPPI:
         self._keep_total(total)
         return Update(w, total, ess, lo, bad, False)
 
+    def _blend_joint_major(self, w, actions):
+        """Eq. 25 on a joint-major buffer: ``(1 - alpha_mu) mu + alpha_mu sum_k w_k u_k``.
+
+        :param w: ``(K,)`` weights
+        :param actions: ``(A, K, H)`` contiguous
+        :returns: the new ``(A, H)`` mean
+        """
+        weighted = torch.matmul(w, actions)                     # (A, H): sum_k w_k u_k
+        return (self._keep * self.mean).add_(self._alpha * weighted)
+
+    def _blend_sample_major(self, w, actions):
+        """Eq. 25 on a sample-major buffer: one fused ``addmv`` on the ``(K, H*A)`` view.
+
+        ``vec(mu) <- (1 - alpha_mu) vec(mu) + alpha_mu U^T w`` with ``U`` the buffer as
+        ``(K, H*A)``: the weighted sum and the blend in one kernel (the joint-major buffer
+        needs a batched product instead).
+
+        :param w: ``(K,)`` weights
+        :param actions: ``(K, H, A)`` contiguous
+        :returns: the new ``(H, A)`` mean
+        """
+        k, h, a = actions.shape
+        flat = torch.addmv(self.mean.view(h * a), actions.view(k, h * a).T, w,
+                           beta=self._keep_f, alpha=self.alpha_mu)
+        return flat.view(h, a)
+
     def _keep_total(self, total):
         """Remember the totals of the last evaluated rollout (for :meth:`sample_hands`)."""
-        if self._last is not None:
+        if self.keep_rollouts and self._last is not None:
             self._last = self._last[:3] + (total,)
 
     def _guarded_weights(self, total):
@@ -416,6 +457,8 @@ class MPPI:
             first point of every path is the hand at the measured state
         :raises RuntimeError: before the first iteration
         """
+        if not self.keep_rollouts:
+            raise RuntimeError('this optimizer does not keep its rollouts (keep_rollouts)')
         if self._last is None or self._last[3] is None:
             raise RuntimeError('no rollouts yet: call the optimizer first')
         if self._fk is None:

@@ -38,7 +38,7 @@ import torch
 
 from .config import robot_of
 from .dynamics import time_grid
-from .mppi import MPPI, TimeShift
+from .mppi import MPPI
 from .rotations import quat_to_matrix, rotation_angle
 from .sampling import KnotNoise
 from .tracking import held_command
@@ -97,7 +97,7 @@ class StormPlanner(MPPI):
         super().__init__(cfg, robot, time_grid(cfg), bounds, discount=cfg.discount,
                          shift='hold', std=std, update_cov=cfg.update_cov,
                          step_size_cov=cfg.step_size_cov, min_std=cfg.min_std,
-                         kinematics=True, compile_fk=cfg.compile)
+                         kinematics=True, compile_fk=cfg.compile, keep_rollouts=True)
         self.command_period = 1.0 / float(cfg.rate)
         self.noise = KnotNoise(n_noise, self.horizon, self.n_act, cfg.num_knots, seed=cfg.seed,
                                banks=cfg.noise_banks, scales=cfg.noise_scales, **self._opts)
@@ -197,7 +197,7 @@ class StormPlanner(MPPI):
         :param elapsed: seconds since the previous call
         """
         op = self.shift(elapsed)
-        self.best = TimeShift.apply(op, self.best)
+        self.best = self.time_shift.apply(op, self.best)
 
     def _sample(self):
         """Fill the joint-major sample buffer ``(A, K, H)`` and clamp it to the bounds."""

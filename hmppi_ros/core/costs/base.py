@@ -75,12 +75,14 @@ def state_rows(*parts):
     :param parts: ``(K, H, d_i)`` tensors, all of one layout
     :returns: ``(K*H, D)`` tensor (row ``k * H + h``)
     """
-    k, h = parts[0].shape[:2]
-    if all(p.is_contiguous() for p in parts):
-        x = parts[0] if len(parts) == 1 else torch.cat(parts, -1)
-        return x.reshape(k * h, x.shape[-1])
+    first = parts[0]
+    k, h = first.shape[:2]
     if len(parts) == 1:
-        return joint_major_rows(parts[0])
+        return first.reshape(k * h, first.shape[-1]) if first.is_contiguous() else (
+            joint_major_rows(first))
+    if all(p.is_contiguous() for p in parts):
+        x = torch.cat(parts, -1)
+        return x.reshape(k * h, x.shape[-1])
     x = torch.cat([p.permute(2, 0, 1) for p in parts], 0)
     return x.reshape(x.shape[0], k * h).T
 
@@ -265,12 +267,15 @@ class CostManager:
     gather: no term is evaluated twice.
 
     :param terms: list of :class:`CostTerm` (:func:`build_costs`)
+    :param track: keep the per-term costs of the last call (off: :meth:`term_costs` and
+        :meth:`shares` report nothing, and the last call's tensors are freed at once)
     """
 
-    def __init__(self, terms):
+    def __init__(self, terms, track=True):
         self.terms = list(terms)
         self.names = [t.name for t in self.terms]
         self.needs_ee = any(t.needs_ee for t in self.terms)
+        self.track = bool(track)
         self._last = ()
 
     def set_goal(self, position, rotation):
@@ -287,6 +292,12 @@ class CostManager:
 
         :param rollout: :class:`Rollout`
         """
+        if not self.track:
+            cost = None
+            for term in self.terms:
+                c = term(rollout)
+                cost = c if cost is None else cost + c
+            return rollout.q.new_zeros(rollout.shape) if cost is None else cost
         parts = [term(rollout) for term in self.terms]
         self._last = parts
         if not parts:

@@ -178,7 +178,7 @@ class EnergyCost(CostTerm):
         tau = t[:, 0] * g[:, cols['inv']]                                            # eq. 30
         # w_p c_p with c_p = sqrt(d^2 + eps^2) - eps (eps = 0: the plain distance); the -w_p eps
         # is folded into the table's phi column, so eq. 31 and the constant come in one addcmul.
-        d2 = (r * r).sum(-1)      # (linalg.vector_norm is 100x slower on these strided rows)
+        d2 = (r * r).sum(-1)
         c_p = d2.add_(self.eps * self.eps).sqrt_() if self.eps > 0 else d2.sqrt_()
         cost = torch.addcmul(g[:, cols['phi']], tau, g[:, cols['dphi']])
         cost = cost.add_(c_p, alpha=self.w_path)
@@ -193,14 +193,15 @@ class EnergyCost(CostTerm):
         :param rollout: :class:`~.base.Rollout`; on a mobile robot the base yaw must be
             unwrapped consistently with the reference
         """
-        k, h = rollout.shape
+        q, qd = rollout.q, rollout.qd
+        k, h = q.shape[:2]
         if self.mobile:
-            x = state_rows(rollout.q, rollout.base)
-            xd = state_rows(rollout.qd, rollout.base_vel) if self.w_velocity > 0 else None
-        elif rollout.q_jm is not None:        # joint-major rollout: rows are a free view
-            x = rollout.q_jm.reshape(self.dim, k * h).T
-            xd = rollout.qd_jm.reshape(self.dim, k * h).T if self.w_velocity > 0 else None
+            x = state_rows(q, rollout.base)
+            xd = state_rows(qd, rollout.base_vel) if self.w_velocity > 0 else None
+        elif q.is_contiguous():               # sample-major rollout: rows are a free view
+            x = q.view(k * h, self.dim)
+            xd = qd.view(k * h, self.dim) if self.w_velocity > 0 else None
         else:
-            x = state_rows(rollout.q)
-            xd = state_rows(rollout.qd) if self.w_velocity > 0 else None
+            x = state_rows(q)
+            xd = state_rows(qd) if self.w_velocity > 0 else None
         return self.cost_flat(x, xd).view(k, h)
