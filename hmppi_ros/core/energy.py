@@ -21,7 +21,7 @@ import torch
 
 from .config import robot_of
 from .costs import EnergyCost  # noqa: F401 re-export (the term lives in costs.energy)
-from .mppi import MPPI
+from .mppi import action_std_and_bounds, MPPI
 from .rotations import quat_to_matrix, wrap_angle  # noqa: F401 wrap_angle re-export
 from .types import ControlCommand, Reference
 
@@ -59,15 +59,10 @@ class EnergyController(MPPI):
 
     def __init__(self, cfg):
         robot = robot_of(cfg)
-        n, mobile = robot.n_joints, robot.mobile
+        n = robot.n_joints
         self.K = int(cfg.num_samples)
         self.H = int(cfg.horizon)
-        std = list(cfg.noise_std) + (list(cfg.base_noise_std) if mobile else [])
-        if len(std) != robot.n_action:
-            raise ValueError(f'noise_std needs {n} values (robot "{robot.name}"), '
-                             f'got {len(cfg.noise_std)}')
-        bounds = [float(cfg.max_acceleration)] * n + (
-            [float(v) for v in cfg.base_max_velocity] if mobile else [])
+        std, bounds = action_std_and_bounds(cfg, robot)
         super().__init__(cfg, robot, np.full(self.H, float(cfg.dt)), bounds,
                          shift='interpolate', layout='sample')
         self.nu = self.n_act

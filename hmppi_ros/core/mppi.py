@@ -66,6 +66,27 @@ def tensor_options(cfg):
     return {'dtype': DTYPES[cfg.dtype], 'device': torch.device(name)}
 
 
+def action_std_and_bounds(cfg, robot):
+    """Per-dimension noise std and symmetric bounds of the action (joints, then base twist).
+
+    Shared by the planner and the controller configs: ``noise_std`` / ``max_acceleration`` for
+    the joints, ``base_noise_std`` / ``base_max_velocity`` for the base when mobile.
+
+    :param cfg: a planner or controller config
+    :param robot: its :class:`~hmppi_ros.core.description.RobotDescription`
+    :returns: ``(std, bounds)``, two lists of ``robot.n_action`` floats
+    :raises ValueError: ``noise_std`` of the wrong length for the robot
+    """
+    n, mobile = robot.n_joints, robot.mobile
+    std = list(cfg.noise_std) + (list(cfg.base_noise_std) if mobile else [])
+    if len(std) != robot.n_action:
+        raise ValueError(f'noise_std needs {n} values (robot "{robot.name}"), '
+                         f'got {len(cfg.noise_std)}')
+    bounds = [float(cfg.max_acceleration)] * n + (
+        [float(v) for v in cfg.base_max_velocity] if mobile else [])
+    return std, bounds
+
+
 def bound_runs(bounds):
     """Group per-dimension action bounds into runs of equal values.
 

@@ -38,7 +38,7 @@ import torch
 
 from .config import robot_of
 from .dynamics import time_grid
-from .mppi import MPPI
+from .mppi import action_std_and_bounds, MPPI
 from .rotations import quat_to_matrix, rotation_angle
 from .sampling import KnotNoise
 from .tracking import held_command
@@ -87,12 +87,7 @@ class StormPlanner(MPPI):
             raise ValueError(f'num_samples ({num_samples}) must exceed num_zero_samples '
                              f'+ 2 (the mean and the previous best)')
         horizon = int(cfg.horizon)
-        std = list(cfg.noise_std) + (list(cfg.base_noise_std) if mobile else [])
-        if len(std) != robot.n_action:
-            raise ValueError(f'noise_std needs {n} values (robot "{robot.name}"), '
-                             f'got {len(cfg.noise_std)}')
-        bounds = [float(cfg.max_acceleration)] * n + (
-            [float(v) for v in cfg.base_max_velocity] if mobile else [])
+        std, bounds = action_std_and_bounds(cfg, robot)
         std = np.repeat(np.asarray(std, dtype=float)[:, None], horizon, axis=1)
         super().__init__(cfg, robot, time_grid(cfg), bounds, discount=cfg.discount,
                          shift='hold', std=std, update_cov=cfg.update_cov,
