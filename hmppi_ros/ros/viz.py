@@ -154,6 +154,26 @@ def _color(rgb, alpha=1.0):
     return ColorRGBA(r=float(rgb[0]), g=float(rgb[1]), b=float(rgb[2]), a=float(alpha))
 
 
+def _marker(stamp, frame_id, ns, marker_id, action, kind=0):
+    """A ``Marker`` with its header, namespace, id, action and type set.
+
+    :param stamp: ``Time`` message
+    :param frame_id: frame of the points
+    :param ns: marker namespace
+    :param marker_id: id within ``ns``
+    :param action: ``Marker.ADD`` or ``Marker.DELETEALL``
+    :param kind: ``Marker.LINE_STRIP``, ``Marker.ARROW``, ... (0 for DELETEALL)
+    """
+    m = Marker()
+    m.header.stamp = stamp
+    m.header.frame_id = frame_id
+    m.ns = ns
+    m.id = marker_id
+    m.type = kind
+    m.action = action
+    return m
+
+
 def rollout_markers(stamp, positions, costs, frame_id=WORLD_FRAME, ns='rollouts',
                     width=ROLLOUT_WIDTH_M, alpha=0.6):
     """Build a ``MarkerArray``: DELETEALL, then one LINE_STRIP per rollout coloured by cost.
@@ -168,21 +188,9 @@ def rollout_markers(stamp, positions, costs, frame_id=WORLD_FRAME, ns='rollouts'
     """
     pos = np.asarray(positions, dtype=float)
     colors = cost_colors(costs)
-    out = MarkerArray()
-    clear = Marker()
-    clear.header.stamp = stamp
-    clear.header.frame_id = frame_id
-    clear.ns = ns
-    clear.action = Marker.DELETEALL
-    out.markers.append(clear)
+    out = MarkerArray(markers=[_marker(stamp, frame_id, ns, 0, Marker.DELETEALL)])
     for i in range(pos.shape[0]):
-        m = Marker()
-        m.header.stamp = stamp
-        m.header.frame_id = frame_id
-        m.ns = ns
-        m.id = i
-        m.type = Marker.LINE_STRIP
-        m.action = Marker.ADD
+        m = _marker(stamp, frame_id, ns, i, Marker.ADD, Marker.LINE_STRIP)
         m.pose.orientation.w = 1.0
         m.scale.x = float(width)
         m.color = _color(colors[i], alpha)
@@ -203,21 +211,9 @@ def arrow_markers(stamp, arrows, frame_id=WORLD_FRAME, ns='pushes', rgb=(1.0, 0.
     :param rgb: colour
     :param shaft: shaft diameter, m (head: twice as wide, a quarter of the length)
     """
-    out = MarkerArray()
-    clear = Marker()
-    clear.header.stamp = stamp
-    clear.header.frame_id = frame_id
-    clear.ns = ns
-    clear.action = Marker.DELETEALL
-    out.markers.append(clear)
+    out = MarkerArray(markers=[_marker(stamp, frame_id, ns, 0, Marker.DELETEALL)])
     for i, (a, b) in enumerate(arrows):
-        m = Marker()
-        m.header.stamp = stamp
-        m.header.frame_id = frame_id
-        m.ns = ns
-        m.id = i
-        m.type = Marker.ARROW
-        m.action = Marker.ADD
+        m = _marker(stamp, frame_id, ns, i, Marker.ADD, Marker.ARROW)
         m.pose.orientation.w = 1.0
         length = float(np.linalg.norm(np.asarray(b, float) - np.asarray(a, float)))
         m.scale.x, m.scale.y, m.scale.z = shaft, 2.0 * shaft, max(0.25 * length, 1e-3)
