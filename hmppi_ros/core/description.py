@@ -30,6 +30,26 @@ class ConfigError(ValueError):
     """
 
 
+def read_yaml_file(path, error=ConfigError, what='file'):
+    """Read a YAML file, turning I/O and syntax errors into ``error`` naming the file.
+
+    :param path: file path
+    :param error: exception class to raise (taking one message argument)
+    :param what: what the file is, for the message (``goal file``, ``world file``)
+    :returns: the parsed YAML data
+    :raises error: ``PATH: cannot read WHAT: REASON`` or ``PATH: invalid YAML: DETAIL``
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise error(f'{path}: cannot read {what}: {exc.strerror}') from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise error(f'{path}: invalid YAML: {exc}') from exc
+
+
 def config_dir():
     """Return the directory holding the shipped ``config/*.yaml`` files."""
     try:

@@ -33,7 +33,7 @@ from typing import Optional
 import torch
 import yaml
 
-from .description import config_dir, ConfigError
+from .description import config_dir, ConfigError, read_yaml_file
 
 KINDS = ('box', 'sphere')
 CONTACT = ('allowed', 'forbidden')
@@ -236,12 +236,7 @@ def load_world(path):
     :returns: :class:`ObstacleWorld`
     :raises WorldFileError: unreadable file, invalid YAML or an invalid entry
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise WorldFileError(f'{path}: cannot read world file: {exc.strerror}') from exc
-    return world_from_yaml(text, str(path))
+    return parse_world(read_yaml_file(path, WorldFileError, 'world file'), str(path))
 
 
 def world_from_yaml(text, source='<world>'):

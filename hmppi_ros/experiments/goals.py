@@ -19,7 +19,7 @@ from typing import List, Optional
 import numpy as np
 import yaml
 
-from ..core.description import load_robot
+from ..core.description import load_robot, read_yaml_file
 from ..core.rotations import matrix_to_quat
 
 
@@ -196,16 +196,7 @@ def load_goals(path):
     :returns: list of :class:`Goal`
     :raises GoalFileError: unreadable file, invalid YAML or an invalid entry
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise GoalFileError(f'{path}: cannot read goal file: {exc.strerror}') from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise GoalFileError(f'{path}: invalid YAML: {exc}') from exc
-    return parse_goals(data, str(path))
+    return parse_goals(read_yaml_file(path, GoalFileError, 'goal file'), str(path))
 
 
 def dump_goals(goals, path):
