@@ -33,7 +33,7 @@ import numpy as np
 
 from ..core.config import ConfigError, from_params, load_all, NODE_CONFIGS, robot_of, to_params
 from . import metrics
-from ..core.tracking import first_twist, held_command, TrajectoryTracker
+from ..core.tracking import TrajectoryTracker
 
 MODES = ('hierarchical', 'single_level', 'single_level_1khz')
 
@@ -341,7 +341,6 @@ class LockstepRunner(TrialRunner):
 
         ``tracker`` (``single_level_1khz``): a :class:`TrajectoryTracker` refreshed every step.
         """
-        hold = self.plan_div * self.dt
         goal_pos = np.asarray(goal.position, dtype=float)
         goal_quat = np.asarray(goal.orientation, dtype=float)
         goal_quat = goal_quat / np.linalg.norm(goal_quat)
@@ -389,12 +388,10 @@ class LockstepRunner(TrialRunner):
                     controller.set_reference(reference)
                 elif tracker is not None:
                     tracker.set_reference(reference)
-                    cmd = held_command(reference, state.time, hold)  # base twist only
-                    cmd.base_twist = first_twist(reference)
+                    cmd = plan.command               # its base twist only
                 else:
-                    # Valid when applied (core/tracking.py), not plan.command (one period ahead).
-                    cmd = held_command(reference, state.time, hold)
-                    cmd.base_twist = first_twist(reference)
+                    # held_command (core/tracking.py): valid when the torque is applied.
+                    cmd = plan.command
                     new_action = True
             if controller is not None and k % self.ctrl_div == 0:
                 w0, c0 = time.perf_counter(), time.thread_time()

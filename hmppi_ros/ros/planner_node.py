@@ -43,7 +43,6 @@ from . import validation
 from . import viz
 from ..core.config import PlannerConfig
 from ..core.description import load_robot
-from ..core.tracking import first_twist, held_command
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
@@ -325,13 +324,13 @@ class PlannerNode(bn.OrderedInputs, Node):
             self.get_logger().error(f'planning cycle skipped: {exc}', throttle_duration_sec=1.0)
             return
         if self.single:
-            # The plan at the state's time and its mean acceleration over the hold (valid when
-            # the torque is applied; core/tracking.py), not plan.command (one period ahead).
-            cmd = held_command(plan.reference, state.time, 1.0 / self.cfg.rate)
+            # plan.command is held_command (core/tracking.py): the plan at the state's time and
+            # its mean acceleration over the hold, valid when the torque is applied.
+            cmd = plan.command
             tau = self.torque.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
             self.pub_cmd.publish(msgs.float64_array(tau))
             if self.mobile:
-                self.pub_twist.publish(msgs.twist(first_twist(plan.reference)))
+                self.pub_twist.publish(msgs.twist(cmd.base_twist))
         else:
             self.pub_ref.publish(msgs.reference_to_trajectory(plan.reference, self.joints,
                                                               self.base_joints))
