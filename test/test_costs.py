@@ -244,6 +244,5 @@ def test_cost_context_needs_a_robot_description():
         CostContext(load_robot('fixed'), dt=dt, mobile=True)
     c = CostContext(load_robot('mobile'), F64, torch.device('cpu'), dt)
     assert c.mobile and c.arm_mount == tuple(load_robot('mobile').arm_mount)
-    # Callers written before robot descriptions (mobile=..., no robot) get the shipped ones.
-    assert CostContext(mobile=True, dtype=F64, dt=dt).robot is load_robot('mobile')
-    assert CostContext(mobile=False, dtype=F64, dt=dt).robot is load_robot('fixed')
+    with pytest.raises(ValueError, match='robot='):
+        CostContext(mobile=True, dtype=F64, dt=dt)

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from hmppi_ros.core.costs import CostContext, Rollout
+from hmppi_ros.core.description import load_robot
 from hmppi_ros.core.force import (APPROACH, BaseServo, CONTACT, ForceControlConfig, ForceRegulator,
                                   FREE, HybridForceLaw, LowPass, WipePathCost,
                                   WipePathCostConfig)
@@ -211,7 +212,7 @@ def _rollout(points, rot, base=None):
 
 
 def test_wipe_path_cost_is_the_distance_to_each_steps_target():
-    ctx = CostContext(mobile=False, dtype=torch.float64, device=torch.device('cpu'),
+    ctx = CostContext(load_robot('fixed'), dtype=torch.float64, device=torch.device('cpu'),
                       dt=torch.tensor([0.02, 0.02, 0.1]))
     term = WipePathCost(WipePathCostConfig(position_weight=100.0, orientation_weight=15.0),
                         ctx)
@@ -233,7 +234,7 @@ def test_wipe_path_cost_is_the_distance_to_each_steps_target():
 
 
 def test_wipe_path_cost_pulls_the_mobile_base_along():
-    ctx = CostContext(mobile=True, dtype=torch.float64, device=torch.device('cpu'),
+    ctx = CostContext(load_robot('mobile'), dtype=torch.float64, device=torch.device('cpu'),
                       dt=torch.tensor([0.02, 0.02]))
     term = WipePathCost(WipePathCostConfig(base_weight=30.0, yaw_weight=10.0), ctx)
     eye = np.eye(3)

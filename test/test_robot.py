@@ -14,7 +14,7 @@ import torch
 
 from hmppi_ros.core.config import SimConfig
 from hmppi_ros.core.description import ConfigError, load_robot
-from hmppi_ros.core.robot import ArmKinematics, PandaKinematics, quat_to_matrix
+from hmppi_ros.core.robot import ArmKinematics, quat_to_matrix
 
 ROBOTS = ('fixed', 'mobile', 'iiwa')
 
@@ -110,14 +110,6 @@ def test_mobile_base_composition_eq7():
     expected_p = expected_p + torch.tensor([1.0, -2.0, 0.0], dtype=torch.float64)
     assert (p - expected_p).abs().max() < 1e-12
     assert (r - rz @ r_arm).abs().max() < 1e-12
-
-
-def test_deprecated_panda_alias_is_the_fixed_robot():
-    q = random_q(load_robot('fixed'), 20, seed=5)
-    p_old, r_old = PandaKinematics(dtype=torch.float64).forward(q)
-    p_new, r_new = ArmKinematics('fixed', dtype=torch.float64).forward(q)
-    assert torch.equal(p_old, p_new) and torch.equal(r_old, r_new)
-    assert PandaKinematics().joint_names == [f'panda_joint{i}' for i in range(1, 8)]
 
 
 # A synthetic arm: joints about x, -z, y, a skew axis and a prismatic joint, a held revolute

@@ -143,8 +143,8 @@ def pose_of(scene, path):
 def test_robot_model_fk_matches_yourdfpy():
     yourdfpy = pytest.importorskip('yourdfpy')
     from hmppi_ros.ros.viz import file_uris
-    from hmppi_ros.sim.assets import panda_urdf_text
-    text = file_uris(panda_urdf_text())
+    from hmppi_ros.sim.assets import robot_urdf_text
+    text = file_uris(robot_urdf_text('fixed'))
     scene = FakeScene()
     # Collision meshes: the same tree, loaded in a fraction of the time.
     model = view.RobotModel(scene, text, collision=True)

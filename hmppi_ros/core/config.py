@@ -731,18 +731,3 @@ def config_path(name):
         if shipped.is_file() or name in robot_names():
             return shipped
     return Path(name)
-
-
-# --------------------------------------------------------------------------------------------
-# Compatibility (remove once unused): the fixed robot's limits under their old module names.
-# Robot facts live in the robot description; use ``load_robot(name)`` or ``robot_of(cfg)``.
-
-_COMPAT = {'READY_Q': 'ready_q', 'Q_MIN': 'q_min', 'Q_MAX': 'q_max', 'QD_MAX': 'qd_max',
-           'TAU_MAX': 'tau_max'}
-
-
-def __getattr__(name):
-    """Serve the deprecated ``READY_Q``, ``Q_MIN``, ... from the ``fixed`` description."""
-    if name in _COMPAT:
-        return [float(v) for v in getattr(load_robot('fixed'), _COMPAT[name])]
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -29,7 +29,7 @@ import torch
 from .description import ConfigError, load_robot, RobotDescription
 from .rotations import matrix_to_quat, quat_to_matrix, rotation_angle  # noqa: F401 re-export
 
-__all__ = ['ArmKinematics', 'Frames', 'PandaKinematics', 'build_chain', 'matrix_to_quat',
+__all__ = ['ArmKinematics', 'Frames', 'build_chain', 'matrix_to_quat',
            'quat_to_matrix', 'rotation_angle']
 
 
@@ -363,21 +363,3 @@ class ArmKinematics:
             else:
                 cols.append(q[:, self.robot.joints.index(name)])
         return torch.stack(cols, dim=1)
-
-
-class PandaKinematics(ArmKinematics):
-    """Deprecated: ``ArmKinematics(load_robot('fixed'), ...)``; kept while callers move over.
-
-    :param urdf_path: ignored unless given (the ``fixed`` description's URDF)
-    :param ee_link: ignored unless given (the ``fixed`` description's ``ee_link``)
-    :param arm_mount: ``(3,)`` arm base in the base frame (mobile callers pass theirs)
-    :param dtype: torch dtype
-    :param device: torch device
-    """
-
-    def __init__(self, urdf_path=None, ee_link=None, arm_mount=(0.0, 0.0, 0.0),
-                 dtype=torch.float32, device='cpu'):
-        if urdf_path is not None or ee_link is not None:
-            raise TypeError('PandaKinematics takes no urdf_path/ee_link any more: write a '
-                            'robot description and use ArmKinematics')
-        super().__init__(load_robot('fixed'), dtype=dtype, device=device, arm_mount=arm_mount)

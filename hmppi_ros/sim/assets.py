@@ -177,19 +177,6 @@ def swerve_joints(robot, tolerance=1e-3):
     return tuple(steer), tuple(wheel)
 
 
-def panda_urdf_text():
-    """Deprecated: ``robot_urdf_text('fixed')``."""
-    return robot_urdf_text('fixed')
-
-
-def mobile_urdf_text(arm_mount=None):
-    """Deprecated: ``robot_urdf_text('mobile', arm_mount)``.
-
-    :param arm_mount: ``(3,)`` arm base in the base frame, m
-    """
-    return robot_urdf_text('mobile', arm_mount)
-
-
 def write_temp_urdf(text, prefix='hmppi_'):
     """Write URDF text to a new temporary file (the caller deletes it once loaded).
 

@@ -16,7 +16,7 @@ from typing import Optional
 
 import torch
 
-from ..description import load_robot, RobotDescription
+from ..description import RobotDescription
 from ..robot import Frames
 
 
@@ -97,9 +97,7 @@ class CostContext:
     :param dt: ``(H,)`` time grid, s
     :param arm_mount: ``(3,)`` arm base in the base frame, m, when a config overrides the
         description's ``arm_mount``; None uses the description's
-    :param mobile: derived from ``robot`` (must agree when given). Deprecated use: callers
-        written before robot descriptions pass ``mobile`` without ``robot`` and get the
-        shipped ``mobile`` or ``fixed`` description (:data:`LEGACY_ROBOTS`)
+    :param mobile: derived from ``robot`` (must agree when given)
     :raises ValueError: no time grid, ``mobile`` contradicting ``robot``, a bad mount
     """
 
@@ -112,9 +110,7 @@ class CostContext:
 
     def __post_init__(self):
         if self.robot is None:
-            if self.mobile is None:
-                raise ValueError('CostContext needs robot=load_robot(name)')
-            self.robot = load_robot(LEGACY_ROBOTS[bool(self.mobile)])
+            raise ValueError('CostContext needs robot=load_robot(name)')
         if not isinstance(self.robot, RobotDescription):
             raise TypeError('CostContext.robot must be a RobotDescription (load_robot(name)), '
                             f'got {self.robot!r}')
@@ -134,9 +130,6 @@ class CostContext:
         return self.robot.n_joints
 
 
-#: Robot names a legacy ``CostContext(mobile=...)`` without ``robot`` gets (the shipped
-#: descriptions the node configs default to); pass ``robot`` instead.
-LEGACY_ROBOTS = {False: 'fixed', True: 'mobile'}
 
 
 #: name -> :class:`CostTerm` subclass; filled by :func:`register_cost`
