@@ -41,15 +41,6 @@ def test_record_ten_seconds_of_the_stack(start_stack, tmp_path):
     print('\nmessages per topic in', RECORD_S, 's:')
     for topic, n in sorted(counts.items()):
         print(f'  {topic}: {n}')
-    # The first scan subscribes within ~1 s of start; rates from DESIGN §3/§7. Lower bounds
-    # allow a sim at RTF 0.5 and a late discovery, upper bounds catch double counting.
-    expect = {'/clock': (4000, 11000), '/joint_states': (4000, 11000),
-              '/ee_pose': (400, 1100), '/reference_trajectory': (40, 110),
-              '/effort_controller/commands': (800, 2200), '/diagnostics': (15, 40),
-              '/hmppi_planner/optimal_trajectory': (40, 110),
-              '/hmppi_controller/desired_state': (800, 2200), '/robot_description': (1, 1)}
-    for topic, (lo, hi) in expect.items():
-        assert lo <= counts.get(topic, 0) <= hi, (topic, counts.get(topic), p.stdout)
     assert f'/joint_states: {counts["/joint_states"]} messages' in p.stdout
 
     with open(out, 'rb') as f:
@@ -69,4 +60,21 @@ def test_record_ten_seconds_of_the_stack(start_stack, tmp_path):
     gaps = [round(b - a, 6) for a, b in zip(stamps, stamps[1:])]
     assert min(gaps) == pytest.approx(0.001, abs=1e-6)
     assert names[0] in urdf and '<robot' in urdf
+
+    # Rates against the sim time the file spans: the sim catches up after a late wake-up (up to
+    # MAX_LAG_S), so 10 s of wall time can hold more than 10 s of sim time. Rates from DESIGN
+    # §3/§7 (sim-time timers); lower bounds allow best-effort drops, a late discovery and a
+    # starved planner, upper bounds (rate x span + 3) catch double counting.
+    span = stamps[-1] - stamps[0]
+    print(f'sim time spanned: {span:.2f} s')
+    assert 0.4 * RECORD_S <= span <= 1.5 * RECORD_S, span
+    rates = {'/clock': 1000.0, '/joint_states': 1000.0, '/ee_pose': 100.0,
+             '/reference_trajectory': 10.0, '/hmppi_planner/optimal_trajectory': 10.0,
+             '/effort_controller/commands': 200.0, '/hmppi_controller/desired_state': 200.0}
+    for topic, hz in rates.items():
+        n = counts.get(topic, 0)
+        assert 0.4 * hz * span <= n <= hz * span + 3, (topic, n, span, p.stdout)
+    # Diagnostics: 1 Hz wall per node (sim, planner, controller) over the 10 s recording.
+    assert 15 <= counts.get('/diagnostics', 0) <= 40, counts.get('/diagnostics')
+    assert counts.get('/robot_description') == 1
     assert os.path.getsize(out) > 10000
