@@ -116,6 +116,11 @@ def summarize_mode(trials, records=None):
         'torque_rms': metrics.summarize([t['torque_rms'] for t in trials]),
         'action_interval_ms': metrics.summarize([t['action_interval_ms'] for t in trials]),
     }
+    # Motion quality (issue 17); base fields only on a mobile base.
+    for key in ('path_ratio', 'rms_joint_jerk', 'base_path_ratio', 'base_heading_changes',
+                'base_yaw_travel_rad'):
+        if any(t.get(key) is not None for t in trials):
+            out[key] = metrics.summarize([t.get(key) for t in trials])
     if any(t.get('recovery_time_s') is not None or t.get('recovered') is not None
            for t in trials) and any(t.get('pushes') for t in trials):
         pushed = [t for t in trials if t.get('pushes')]

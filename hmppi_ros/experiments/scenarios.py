@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core.config import robot_of
 from . import goals as goals_mod
+from . import metrics
 from . import report as rp
 from .lockstep import load_configs
 
@@ -236,6 +237,20 @@ def trial_entry(experiment, goal, result):
     return entry
 
 
+def motion_entry(rec, result, mobile):
+    """The motion-quality fields of a trial (``path_ratio``, jerk, base; ``metrics.py``).
+
+    Counted up to the time the goal is reached (the start of the hold), or over the whole
+    trial when it is not reached.
+
+    :param rec: :class:`TrialRecord` (series before decimation)
+    :param result: its metrics (``time_to_goal_s``)
+    :param mobile: the robot is on a mobile base
+    """
+    return metrics.motion_metrics(rec.series, result.get('time_to_goal_s'),
+                                  rec.goal.position, mobile and 'base' in rec.series)
+
+
 def decimate(rec, every=5):
     """Thin a record's per-step series (keeps memory low across many trials; plots only).
 
@@ -248,7 +263,7 @@ def decimate(rec, every=5):
 
 def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, modes=None,
                    ros=False, timeout=None, snapshots=True, max_goals=None, overrides=None,
-                   command=None, stream=None, runner_factory=None):
+                   command=None, stream=None, runner_factory=None, record=False):
     """Run an experiment and write its outputs.
 
     :param name: ``compare``, ``push`` or ``mobile``
@@ -265,6 +280,8 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     :param command: the command line recorded in the report
     :param stream: progress output (default stderr)
     :param runner_factory: ``f(config, mode, overrides, seed)`` (tests; default lock-step/ROS)
+    :param record: write each trial to ``DIR/recordings/<mode>_<goal>.mcap`` (replay with
+        ``hmppi view --replay FILE``); the trial's entry gains ``recording``
     :returns: the ``results.json`` content as a dict
     """
     if name not in EXPERIMENTS:
@@ -333,10 +350,13 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
                                         snapshot_dir=snap_dir,
                                         camera=camera_for(name, goal, mobile, robot))
                 result = rec.metrics()
+                result.update(motion_entry(rec, result, mobile))
                 result['failure'] = classify_failure(rec, result)
                 result['trial_wall_s'] = rec.info.get('wall_s')
                 rec.result = result
                 entry = trial_entry(name, goal, result)
+                if record:
+                    entry['recording'] = _record_trial(out, mode, gi, goal, rec, robot, config)
                 trials.append(entry)
                 progress.end(index, label, result)
                 if snap_dir is not None and rec.snapshots:
@@ -361,6 +381,27 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     _write_report(out, exp, trials, summary, meta, figures, strips)
     return {'trials': trials, 'summary': summary, 'meta': meta, 'figures': figures,
             'strips': strips}
+
+
+def _record_trial(out, mode, index, goal, rec, robot, config):
+    """Write one trial's MCAP under ``out/recordings``; return its path relative to ``out``.
+
+    :param out: experiment folder
+    :param mode: the trial's mode
+    :param index: goal index
+    :param goal: :class:`Goal`
+    :param rec: the trial's (full) record
+    :param robot: the robot description
+    :param config: the experiment's config (its ``arm_mount`` shapes the URDF)
+    """
+    from ..sim import assets
+    from .recording import write_trial
+    cfg = load_configs(config)[0]
+    safe = ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(goal.name))
+    rel = Path('recordings') / f'{mode}_{index:02d}_{safe}.mcap'
+    urdf = assets.robot_urdf_text(robot.name, getattr(cfg, 'arm_mount', None))
+    write_trial(out / rel, rec, robot, urdf)
+    return str(rel)
 
 
 def _rates(runners):
@@ -503,6 +544,17 @@ def _mode_rows(summary, modes):
                 + [f(get(m, 'achievable_interval_ms', 'median'), 'ms') for m in modes])
     rows.append(['EE path length, median']
                 + [f(get(m, 'path_length_m', 'median'), 'm') for m in modes])
+    rows.append(['hand path / straight start-goal (path_ratio), median']
+                + [f(get(m, 'path_ratio', 'median')) for m in modes])
+    rows.append(['RMS joint jerk (0.05 s bins), median']
+                + [f(get(m, 'rms_joint_jerk', 'median'), 'rad/s^3') for m in modes])
+    if any(get(m, 'base_path_ratio') for m in modes):
+        rows.append(['base path / straight base displacement (base_path_ratio), median']
+                    + [f(get(m, 'base_path_ratio', 'median')) for m in modes])
+        rows.append(['base heading reversals, median (total |delta yaw|)']
+                    + [f'{f(get(m, "base_heading_changes", "median"))} '
+                       f'({f(get(m, "base_yaw_travel_rad", "median"), "rad")})'
+                       for m in modes])
     rows.append(['torque RMS, median']
                 + [f(get(m, 'torque_rms', 'median'), 'N m') for m in modes])
     rows.append(['max EE distance to reference, median']
@@ -521,7 +573,9 @@ def _trial_rows(trials):
                      f(t['final_orientation_error_rad'], 'rad'),
                      f(t['max_deviation_m'] * 100.0, 'cm'),
                      f(t.get('recovery_time_s'), 's') if t.get('pushes') else '-',
-                     f(t['path_length_m'], 'm'), f(t['torque_rms'], 'N m'),
+                     f(t['path_length_m'], 'm'), f(t.get('path_ratio')),
+                     f(t.get('base_path_ratio')), f(t.get('rms_joint_jerk'), 'rad/s^3'),
+                     f(t['torque_rms'], 'N m'),
                      f(t['compute_ms_median'], 'ms'), t.get('failure') or '-'])
     return rows
 
@@ -569,7 +623,8 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
     lines += ['## Trials', '',
               rp.md_table(['goal', 'mode', 'reached', 'time to goal', 'final pos err',
                            'final ori err', 'max dev. from ref', 'recovery', 'EE path',
-                           'torque RMS', 'compute median', 'failure'], _trial_rows(trials)),
+                           'path ratio', 'base path ratio', 'RMS jerk', 'torque RMS',
+                           'compute median', 'failure'], _trial_rows(trials)),
               '']
     failures = [t for t in trials if not t['success']]
     if failures:
@@ -601,7 +656,20 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               '0.1 s, so this recovery is bounded by the push plus about one planning period; '
               'regain = from the push start until the position error to the goal is back to '
               'its value at the push start (how long the push set the task back; n/m counts '
-              'the trials that regained it).', '']
+              'the trials that regained it).',
+              '- Motion quality (docs/motion.md), counted from the goal\'s arrival to the '
+              'start of the hold (the whole trial when not reached): path ratio = hand path '
+              'length / straight distance from the start hand to the goal; base path ratio = '
+              'base path / straight base displacement; RMS joint jerk from the joint velocities '
+              'averaged over 0.05 s bins of sim time, differentiated twice; base heading '
+              'reversals = left/right switches of the binned yaw rate beyond 0.05 rad/s.', '']
+    recorded = [t for t in trials if t.get('recording')]
+    if recorded:
+        lines += ['## Recordings', '', 'Replay a trial in the browser: `hmppi view --replay '
+                  'FILE` (then open http://127.0.0.1:8080); `ros2 bag play FILE` on a full ROS '
+                  'install.', '']
+        lines += [f'- {t["mode"]} {t["goal"]}: [{t["recording"]}]({t["recording"]})'
+                  for t in recorded] + ['']
     (out / 'report.md').write_text('\n'.join(lines))
     return out / 'report.md'
 
@@ -702,9 +770,12 @@ def _mobile_section(summary, modes):
         rows.append([m, rp.pct(s['successes'], s['trials']),
                      f((s.get('time_to_goal_s') or {}).get('median'), 's'),
                      f((s.get('base_path_length_m') or {}).get('median'), 'm'),
-                     f((s.get('goal_distance_m') or {}).get('median'), 'm')])
+                     f((s.get('goal_distance_m') or {}).get('median'), 'm'),
+                     f((s.get('path_ratio') or {}).get('median')),
+                     f((s.get('base_path_ratio') or {}).get('median'))])
     return ['## Report (section IV-D) vs ours', '',
             'Report: the mobile base turns and drives while the arm moves and reaches goals '
             'out of the arm\'s reach (figures 8-9, no numbers).', '',
             rp.md_table(['mode', 'reached', 'time to goal (median)', 'base path (median)',
-                         'goal distance from start hand (median)'], rows), '']
+                         'goal distance from start hand (median)', 'path ratio (median)',
+                         'base path ratio (median)'], rows), '']
