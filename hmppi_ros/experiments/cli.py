@@ -44,6 +44,8 @@ def build_parser(prog='hmppi experiment'):
                    help='config override, e.g. hmppi_planner.rate=20 (YAML value); repeatable')
     return p
 
+    p.add_argument('--record', action='store_true', help='save each trial as DIR/recordings/'
+                   'MODE_NN_GOAL.mcap (ROS 2 schemas; replay: hmppi view --replay FILE)')
 
 def parse_overrides(items):
     """Turn ``node.param=value`` strings into ``{node: {param: value}}``.
@@ -86,6 +88,7 @@ def main(argv=None):
     except KeyboardInterrupt:
         print('hmppi experiment: interrupted', file=sys.stderr)
         return 130
+            record=args.record,
     out = result['meta']
     for mode, s in result['summary'].items():
         if not isinstance(s, dict) or 'trials' not in s:
