@@ -8,9 +8,11 @@ import torch
 
 from hmppi_ros.core.costs import CostContext, Rollout
 from hmppi_ros.core.description import load_robot
-from hmppi_ros.core.force import (APPROACH, BaseServo, CONTACT, ForceControlConfig, ForceRegulator,
-                                  FREE, HybridForceLaw, LowPass, WipePathCost,
-                                  WipePathCostConfig)
+from hmppi_ros.core.config import ControllerConfig, PlannerConfig, WipeConfig
+from hmppi_ros.core.force import (APPROACH, BaseServo, CONTACT, DESCEND, DONE, ForceControlConfig,
+                                  ForceRegulator, FREE, HOVER, HybridForceLaw, LowPass, SETTLE,
+                                  STROKE, WipePathCost, WipePathCostConfig, WipeSession)
+from hmppi_ros.core.task import parse_task
 from hmppi_ros.core.robot import Frames
 
 
@@ -263,3 +265,81 @@ def test_base_servo_feeds_forward_corrects_and_limits():
     # Velocity limits hold whatever the error.
     v = servo.command([5.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0)
     assert v[0] == pytest.approx(0.5)
+
+
+TASK = {'name': 't', 'robot': 'fixed', 'table': {'position': [0.5, 0.0], 'size': [0.4, 0.6],
+                                                'height': 0.2},
+        'path': [[0.45, -0.1], [0.45, 0.1]], 'force': 10.0, 'speed': 0.05}
+
+
+def test_wipe_session_runs_the_phases_in_order():
+    cfg = WipeConfig()
+    ses = WipeSession(parse_task(TASK), cfg, tool_length=0.1)
+    hover = np.array([0.45, -0.1, 0.2 + 0.1 + cfg.hover_clearance])
+    start = hover + np.array([0.0, 0.0, 0.1])                # 10 cm above the hover point
+    ses.start(0.0, start, np.diag([1.0, -1.0, -1.0]))
+    assert ses.phase == HOVER and ses.rotation[:, 2] == pytest.approx([0, 0, -1])
+    steps = np.array([0.5, 1.0, 2.0])
+    # The hover target travels at travel_speed from the start (0.1 m in 1 s at 0.1 m/s).
+    pts, base = ses.targets(0.0, start, start, steps)
+    assert base is None
+    assert pts[:, 2] == pytest.approx([start[2] - 0.05, hover[2], hover[2]])
+    assert ses.update(0.5, start, start, 0.01) == HOVER      # not arrived yet
+    ses.update(1.0, hover, hover, 0.01)
+    assert ses.update(1.01, hover, hover, 0.01) == DESCEND
+    assert ses.regulator.mode == APPROACH
+    # The descent targets go down at the approach speed (the slow one for the last gap).
+    tcp = hover - np.array([0.0, 0.0, 0.1])
+    pts, _ = ses.targets(1.01, hover, tcp, steps)
+    assert pts[:, 2] == pytest.approx(hover[2] - 0.02 * steps)
+    assert ses.approach_speed([0, 0, 0.2 + cfg.slow_gap / 2]) == cfg.touch_speed
+    ses.regulator.update(2.0, 5.0, 0.005)                     # sensed 5 N: touch
+    touch = hover - np.array([0.0, 0.0, 0.03])
+    assert ses.update(2.0, touch, touch, 0.005) == SETTLE
+    assert ses.surface_z == pytest.approx(touch[2])
+    assert ses.update(2.0 + cfg.settle_time, touch, touch, 0.005) == STROKE
+    # On the stroke the targets are the path point at each step's time, at the surface.
+    t = 2.0 + cfg.settle_time + 3.0
+    pts, _ = ses.targets(t, touch, touch, steps)
+    expect = ses.profile.point_at(3.0 + steps)
+    assert pts[:, :2] == pytest.approx(expect) and pts[:, 2] == pytest.approx(touch[2])
+    assert ses.arc_ref(t) == pytest.approx(ses.profile.arc_at(3.0))
+    t_end = 2.0 + cfg.settle_time + ses.profile.duration
+    assert ses.update(t_end, touch, touch, 0.005) == DONE
+    end = np.array([0.45, 0.1, touch[2]])
+    ses.update(t_end + cfg.end_hold + 1e-6, end, end, 0.005)
+    assert ses.finished
+    # A follower takes the phase from the owner.
+    fol = WipeSession(parse_task(TASK), cfg, tool_length=0.1, owner=False)
+    fol.start(0.0, start, np.eye(3))
+    fol.apply_state(ses.state())
+    assert fol.phase == DONE and fol.surface_z == ses.surface_z and fol.finished
+    assert fol.regulator is None
+
+
+def test_wipe_session_carriage_moves_the_base_with_the_reference():
+    task = parse_task({**TASK, 'robot': 'mobile'})
+    ses = WipeSession(task, WipeConfig(), tool_length=0.1, mobile=True,
+                      base_max_velocity=(1.0, 1.0, 1.0))
+    ses.start(0.0, np.array([0.45, -0.1, 0.5]), np.eye(3), base=np.array([0.1, 0.2, 0.0]))
+    assert ses.carriage([0.0, 5.0]) == pytest.approx(np.array([[0.1, 0.2, 0.0]] * 2))
+    ses.phase, ses.events['stroke_start'], ses.surface_z = STROKE, 1.0, 0.3
+    sched = ses.carriage([1.0, 3.0])
+    assert sched[1, :2] - sched[0, :2] == pytest.approx(
+        ses.profile.point_at(2.0) - ses.profile.point_at(0.0))
+    # The hand targets are moved back by the base's scheduled travel over the horizon.
+    steps = np.array([0.5, 1.0])
+    pts, base = ses.targets(3.0, np.zeros(3), np.zeros(3), steps)
+    assert base is None
+    travel = ses.carriage(3.0 + steps)[:, :2] - ses.carriage(3.0)[0, :2]
+    assert pts[:, :2] == pytest.approx(ses.profile.point_at(2.0 + steps) - travel)
+    # The twist follows the schedule: along +y at the stroke speed mid-stroke.
+    tw = ses.carriage_twist([3.0])[0]
+    assert tw[1] == pytest.approx(task.speed, rel=1e-3) and abs(tw[0]) < 1e-9
+
+
+def test_wipe_sections_are_in_the_node_configs():
+    assert PlannerConfig().wipe_path.position_weight == 100.0
+    assert PlannerConfig().wipe.costs[0] == 'wipe_path'
+    assert ControllerConfig().force.force_kp == 0.5
+    assert ControllerConfig().wipe.desired_blend == 0.05

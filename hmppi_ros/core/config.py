@@ -159,6 +159,34 @@ class VelocityCostConfig:
 
 
 @dataclass
+class TerminalPoseCostConfig(PoseCostConfig):
+    """Eq. 19's terminal cost: the pose cost on the last horizon step (costs/motion.py)."""
+
+    enabled: bool = param(False, 'use this cost term')
+
+
+@dataclass
+class StraightLineCostConfig:
+    """Hand distance from the start-to-goal segment in task space (costs/motion.py)."""
+
+    enabled: bool = param(False, 'use this cost term')
+    weight: float = param(50.0, 'weight of the distance to the segment', '1/m', lo=0.0)
+    min_length: float = param(0.02, 'no cost when the start is this close to the goal', 'm',
+                              lo=0.0)
+
+
+@dataclass
+class BaseSmoothnessCostConfig:
+    """Base twist change per unit time and yaw rate (mobile; costs/motion.py)."""
+
+    enabled: bool = param(False, 'use this cost term (mobile only)')
+    weight: float = param(1.0, 'overall weight', lo=0.0)
+    axis_weights: list = param([1.0, 1.0, 0.3], 'weights of the vx, vy, w changes', length=3,
+                               lo=0.0)
+    yaw_rate_weight: float = param(0.0, 'weight of the squared yaw rate', 's^2/rad^2', lo=0.0)
+
+
+@dataclass
 class CoordinationConfig:
     """Whole-body coordination weighting (ours, DESIGN §5): base when far, arm when near."""
 
@@ -195,6 +223,106 @@ class TaskPoseCostConfig(PoseCostConfig):
 
     enabled: bool = param(False, 'use this cost term')
     weight: float = param(0.05, 'overall weight (small: the reference leads)', lo=0.0)
+
+
+@dataclass
+class WipePathCostConfig:
+    """The planner's ``wipe_path`` term: per-step stroke targets (core/force.py, issue 12)."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(1.0, 'overall weight', lo=0.0)
+    position_weight: float = param(100.0, 'xi, hand distance to its per-step target', '1/m',
+                                   lo=0.0)
+    orientation_weight: float = param(15.0, 'zeta, rotation error to the tool orientation',
+                                      lo=0.0)
+    base_weight: float = param(100.0, 'mobile: base distance to its per-step target', '1/m',
+                               lo=0.0)
+    yaw_weight: float = param(100.0, 'mobile: base heading error', '1/rad', lo=0.0)
+
+
+@dataclass
+class ForceControlConfig:
+    """The normal force loop of the hybrid eq. 1 while a wipe task runs (core/force.py)."""
+
+    force_kp: float = param(0.5, 'k_p, proportional gain on the force error', 'N/N', lo=0.0)
+    force_ki: float = param(5.0, 'k_i, integral gain on the force error', '1/s', lo=0.0)
+    integral_limit: float = param(5.0, 'clamp of the integral term', 'N', lo=0.0)
+    normal_damping: float = param(40.0, 'd_n, damping along the normal in contact', '1/s',
+                                  lo=0.0)
+    approach_speed: float = param(0.02, 'v_app, descent speed before the touch', 'm/s',
+                                  lo=1e-4, hi=1.0)
+    approach_gain: float = param(40.0, 'k_v, gain of the descent velocity loop', '1/s', lo=0.0)
+    approach_ki: float = param(400.0, 'k_vi, integral gain of the descent velocity loop',
+                               '1/s^2', lo=0.0)
+    approach_limit: float = param(10.0, 'clamp of the descent integral', 'm/s^2', lo=0.0)
+    touch_threshold: float = param(3.0, 'sensed normal force that counts as a touch', 'N',
+                                   lo=1e-3)
+    release_threshold: float = param(0.5, 'sensed force below which contact counts as lost',
+                                     'N', lo=0.0)
+    release_time: float = param(0.05, 'how long below release_threshold means lost', 's',
+                                lo=0.0)
+    setpoint_ramp: float = param(0.05, 'ramp from the touch force to the task force', 's',
+                                 lo=0.0)
+    max_force: float = param(60.0, 'cap on the commanded normal force', 'N', lo=1e-3)
+    filter_cutoff: float = param(60.0, 'low-pass cutoff on the sensed force', 'Hz', lo=1e-3)
+    tilt_bandwidth: float = param(30.0, 'w_R, tool-tilt servo bandwidth near the surface',
+                                  'rad/s', lo=0.0)
+    integral_band: float = param(3.0, 'the integral runs only within this of the set point',
+                                 'N', lo=0.0)
+
+    def validate(self):
+        """Check the values; raise ``ValueError`` naming the bad one; return self."""
+        for name in ('force_kp', 'force_ki', 'integral_limit', 'normal_damping',
+                     'approach_gain', 'release_time', 'setpoint_ramp', 'tilt_bandwidth',
+                     'integral_band', 'approach_ki', 'approach_limit'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'force control: {name} must be >= 0, got {v!r}')
+        for name in ('approach_speed', 'touch_threshold', 'max_force', 'filter_cutoff'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'force control: {name} must be > 0, got {v!r}')
+        if not 0.0 <= self.release_threshold < self.touch_threshold:
+            raise ValueError('force control: release_threshold must lie in [0, touch_threshold)')
+        return self
+
+
+@dataclass
+class WipeConfig:
+    """A wipe task's phases and the node settings while it runs (core/force.WipeSession)."""
+
+    hover_clearance: float = param(0.03, 'tool tip above the table while hovering', 'm',
+                                   lo=0.0)
+    slow_gap: float = param(0.01, 'tool tip height above the top where the descent slows',
+                            'm', lo=0.0)
+    touch_speed: float = param(0.01, 'the slow descent speed', 'm/s', lo=1e-4, hi=1.0)
+    travel_speed: float = param(0.1, 'speed of the target from the start to the hover point',
+                                'm/s', lo=1e-3, hi=2.0)
+    hover_tolerance: float = param(0.01, 'hand distance to the hover point that ends the '
+                                   'hover', 'm', lo=0.0)
+    hover_speed: float = param(0.02, 'hand speed below which the hover counts as settled',
+                               'm/s', lo=0.0)
+    hover_timeout: float = param(8.0, 'longest hover', 's', lo=0.0)
+    settle_time: float = param(0.5, 'hold at the path start after the touch', 's', lo=0.0)
+    end_hold: float = param(0.3, 'hold at the path end before the task ends', 's', lo=0.0)
+    end_tolerance: float = param(0.005, 'the task ends once the tool centre is this close to '
+                                 'the path end', 'm', lo=0.0)
+    end_timeout: float = param(2.0, 'or this long after the reference reached the end', 's',
+                               lo=0.0)
+    costs: list = param(['wipe_path', 'equilibrium', 'joint_limits', 'stop', 'velocity'],
+                        'planner cost list while a task runs')
+    desired_blend: float = param(0.05, 'controller desired_blend while a task runs (holds the '
+                                 'hand on the motion against sliding friction)', lo=0.0,
+                                 hi=1.0)
+    base_mode: str = param('carriage', 'mobile: carriage (the base follows a schedule from '
+                           'the task) or planner (BaseServo on the planner base reference)',
+                           choices=('carriage', 'planner'))
+    planner_base_noise: list = param([0.05, 0.05, 0.02], 'mobile, base_mode planner: planner '
+                                     'base noise std while a task runs', 'm/s, m/s, rad/s',
+                                     lo=0.0, length=3)
+    base_gain: float = param(2.0, 'mobile: BaseServo P gain', '1/s', lo=0.0)
+    base_acceleration: list = param([0.5, 0.5, 1.0], 'mobile: BaseServo rate limits',
+                                    'm/s^2, m/s^2, rad/s^2', lo=0.0, length=3)
 
 
 # --------------------------------------------------------------------------------------------
@@ -242,6 +370,14 @@ class SimConfig:
     hold_damping: float = param(2.0, 'joint damping used while holding', 'N*m*s/rad', lo=0.0)
     max_push_force: float = param(200.0, 'largest accepted push force', 'N', lo=0.0)
     max_push_duration: float = param(5.0, 'longest accepted push', 's', lo=0.0)
+    tool_contact_stiffness: float = param(3.0e4, 'contact stiffness of the tool links (the '
+                                          'ft_link and below) when a task table is present',
+                                          'N/m', lo=1.0)
+    tool_contact_damping: float = param(1.0e3, 'contact damping of the tool links', 'N*s/m',
+                                        lo=0.0)
+    table_friction: float = param(0.3, 'lateral friction of a task table top', lo=0.0, hi=5.0)
+    ft_sensor_every: int = param(1, 'publish ft_sensor every N physics steps while a table '
+                                 'is present (1 or 2 keep >= 500 Hz)', lo=1, hi=2)
     push: PushConfig = section(PushConfig)
 
     def __post_init__(self):
@@ -315,6 +451,12 @@ class PlannerConfig:
     stop: StopCostConfig = section(StopCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
     coordination: CoordinationConfig = section(CoordinationConfig)
+    terminal_pose: TerminalPoseCostConfig = section(TerminalPoseCostConfig)
+    straight_line: StraightLineCostConfig = section(StraightLineCostConfig)
+    base_smoothness: BaseSmoothnessCostConfig = section(BaseSmoothnessCostConfig)
+    wipe_path: WipePathCostConfig = section(WipePathCostConfig)
+    wipe: WipeConfig = section(WipeConfig)
+    force: ForceControlConfig = section(ForceControlConfig)
     kp: list = robot_param('kp', 'single_level: PD stiffness of eq. 1', 'N*m/rad', lo=0.0)
     kd: list = robot_param('kd', 'single_level: PD damping of eq. 1', 'N*m*s/rad', lo=0.0)
     pd_space: str = param('acceleration', 'single_level: PD part of eq. 1 (see the '
@@ -366,6 +508,8 @@ class ControllerConfig:
     joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
     task_pose: TaskPoseCostConfig = section(TaskPoseCostConfig)
+    wipe: WipeConfig = section(WipeConfig)
+    force: ForceControlConfig = section(ForceControlConfig)
     kp: list = robot_param('kp', 'nominal PD stiffness of eq. 1 (scaled down for stability at '
                            'rate)', 'N*m/rad', lo=0.0)
     kd: list = robot_param('kd', 'nominal PD damping of eq. 1 (scaled down for stability at '

@@ -41,80 +41,22 @@ Symbols: ``f_sp`` set point, ``f_meas`` sensed normal force, ``n`` the surface n
 arm base frame, ``v_n`` the hand's normal velocity.
 """
 
-from dataclasses import dataclass
 import math
 
 import numpy as np
 import torch
 
+from .config import ForceControlConfig, WipeConfig, WipePathCostConfig
 from .costs import CostTerm, register_cost
+
+__all__ = ['APPROACH', 'BaseServo', 'CONTACT', 'ForceControlConfig', 'ForceRegulator', 'FREE',
+           'HybridForceLaw', 'LowPass', 'MODES', 'WipeConfig', 'WipePathCost',
+           'WipePathCostConfig', 'WipeSession']
 
 FREE = 'free'           # eq. 1 as it is: no force loop (moving to the hover pose)
 APPROACH = 'approach'   # normal velocity loop lowering the tool until touch
 CONTACT = 'contact'     # normal force loop
 MODES = (FREE, APPROACH, CONTACT)
-
-
-@dataclass
-class ForceControlConfig:
-    """Gains and thresholds of the normal force loop (:class:`ForceRegulator`).
-
-    :param force_kp: ``k_p``, proportional gain on the force error (N/N)
-    :param force_ki: ``k_i``, integral gain, 1/s
-    :param integral_limit: clamp of the integral term, N
-    :param normal_damping: ``d_n``, acceleration-space damping along the normal in contact, 1/s
-    :param approach_speed: ``v_app``, descent speed before the first touch, m/s
-    :param approach_gain: ``k_v``, velocity-loop gain of the descent, 1/s
-    :param approach_ki: ``k_vi``, integral gain of the descent's velocity loop, 1/s^2: stalled
-        on the surface, the loop presses harder and harder (``Lambda_n k_vi v_app`` N/s) until
-        the touch is sensed; a P loop alone presses only ``Lambda_n k_v v_app`` (0.5 N at
-        5 mm/s, never reaching the touch threshold)
-    :param approach_limit: clamp of the integral part, m/s^2
-    :param touch_threshold: sensed normal force that counts as touching, N (force.md: 0.5 N
-        triggered on inertial readings in free air, 3 N did not)
-    :param release_threshold: sensed force below which the contact counts as lost, N
-    :param release_time: how long it must stay below to count, s
-    :param setpoint_ramp: time to ramp the set point from the touch force to the task's, s
-    :param max_force: cap on the commanded normal force, N
-    :param filter_cutoff: cutoff of the first-order low-pass on the sensed force, Hz
-    :param tilt_bandwidth: ``w_R``, bandwidth of the tool-tilt servo near the surface, rad/s
-        (0: the motion command keeps the tilts)
-    :param integral_band: the integral only runs while ``|f_sp - f_meas|`` is below this, N
-        (anti-windup: a push that lifts a finger must not wind it up)
-    """
-
-    force_kp: float = 0.5
-    force_ki: float = 5.0
-    integral_limit: float = 5.0
-    normal_damping: float = 40.0
-    approach_speed: float = 0.02
-    approach_gain: float = 40.0
-    approach_ki: float = 400.0
-    approach_limit: float = 10.0
-    touch_threshold: float = 3.0
-    release_threshold: float = 0.5
-    release_time: float = 0.05
-    setpoint_ramp: float = 0.05
-    max_force: float = 60.0
-    filter_cutoff: float = 60.0
-    tilt_bandwidth: float = 30.0
-    integral_band: float = 3.0
-
-    def validate(self):
-        """Check the values; raise ``ValueError`` naming the bad one."""
-        for name in ('force_kp', 'force_ki', 'integral_limit', 'normal_damping',
-                     'approach_gain', 'release_time', 'setpoint_ramp', 'tilt_bandwidth',
-                     'integral_band', 'approach_ki', 'approach_limit'):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f'force control: {name} must be >= 0, got {v!r}')
-        for name in ('approach_speed', 'touch_threshold', 'max_force', 'filter_cutoff'):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f'force control: {name} must be > 0, got {v!r}')
-        if not 0.0 <= self.release_threshold < self.touch_threshold:
-            raise ValueError('force control: release_threshold must lie in [0, touch_threshold)')
-        return self
 
 
 class LowPass:
@@ -363,26 +305,6 @@ class HybridForceLaw:
 # ------------------------------------------------------------------------------------------
 # Planner cost: the stroke on the surface.
 
-@dataclass
-class WipePathCostConfig:
-    """Section of the planner's ``wipe_path`` cost term (:class:`WipePathCost`).
-
-    :param enabled: use the term
-    :param weight: overall weight
-    :param position_weight: ``xi``, weight of the hand's distance to its per-step target, 1/m
-    :param orientation_weight: ``zeta``, weight of the rotation error (STORM's row norms)
-    :param base_weight: mobile: weight of the base's distance to its per-step target, 1/m
-    :param yaw_weight: mobile: weight of the base heading error, 1/rad
-    """
-
-    enabled: bool = True
-    weight: float = 1.0
-    position_weight: float = 100.0
-    orientation_weight: float = 15.0
-    base_weight: float = 100.0
-    yaw_weight: float = 100.0
-
-
 @register_cost('wipe_path')
 class WipePathCost(CostTerm):
     """Per-step stroke targets for the hand (and the base), eq. 20/21 with a moving goal.
@@ -517,3 +439,331 @@ class BaseServo:
         step = self.a_max * float(dt)
         self.twist = self.twist + np.clip(target - self.twist, -step, step)
         return self.twist.copy()
+
+
+# ------------------------------------------------------------------------------------------
+# One wipe task's run: phases, targets, base schedule and the force loop.
+
+PHASES = ('hover', 'descend', 'settle', 'stroke', 'done')
+HOVER, DESCEND, SETTLE, STROKE, DONE = range(5)
+
+
+def rot_z_down(x_hint):
+    """Rotation whose z column points down and whose x column follows ``x_hint`` in the plane.
+
+    :param x_hint: ``(3,)`` world direction for the tool's x axis (projected on the plane)
+    :returns: ``(3, 3)``
+    """
+    z = np.array([0.0, 0.0, -1.0])
+    x = np.asarray(x_hint, dtype=float).copy()
+    x[2] = 0.0
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=1)
+
+
+def _yaw_matrix_t(yaw):
+    """World-to-arm-base rotation for a base heading ``yaw`` (the transpose of R_z(yaw))."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class WipeSession:
+    """One wipe task from its start to its end: the phase machine both levels share.
+
+    ROS-free; the lock-step runner (``experiments/wipe.py``) holds one, and on the live stack
+    the controller holds the owning one (with the :class:`ForceRegulator`) while the planner
+    holds a follower that copies its :meth:`state` (docs/force.md). Phases (``phase``, codes
+    0-4 of :data:`PHASES`):
+
+    0. ``hover``: the planner's target travels at ``travel_speed`` from the hand's start to
+       ``hover_clearance`` above the path start; ends when the hand is there and slow (or
+       after ``hover_timeout``). Eq. 1 unchanged.
+    1. ``descend``: the force law's velocity loop lowers the tool (``approach_speed``, then
+       ``touch_speed`` for the last ``slow_gap``); the planner's targets descend with the hand.
+    2. ``settle``: from the sensed touch, the set point ramps and the reference holds the path
+       start for ``settle_time``; the hand height at the touch is the surface height of every
+       later target.
+    3. ``stroke``: the reference runs along the path with the task's speed profile.
+    4. ``done``: the reference sits at the path end; :attr:`finished` once the tool centre is
+       within ``end_tolerance`` after ``end_hold`` (or ``end_timeout`` passed).
+
+    Mobile, ``base_mode: carriage``: the base keeps its offset to the reference point,
+    ``b*(t) = b0 + p(t) - p(0)``, driven by :class:`BaseServo`; the planner's hand targets are
+    moved back by the base's scheduled travel over the horizon (its base stands still in the
+    rollouts).
+
+    :param task: :class:`~hmppi_ros.core.task.WipeTask`
+    :param cfg: :class:`~hmppi_ros.core.config.WipeConfig`
+    :param force_cfg: :class:`~hmppi_ros.core.config.ForceControlConfig`
+    :param tool_length: hand frame to the tool centre along the tool axis, m
+    :param mobile: the robot has a base
+    :param base_max_velocity: ``(3,)`` base limits (mobile)
+    :param owner: hold the :class:`ForceRegulator` and run the phase machine (False: a follower
+        that takes its phase from :meth:`apply_state`)
+    """
+
+    def __init__(self, task, cfg=None, force_cfg=None, tool_length=0.0, mobile=False,
+                 base_max_velocity=(0.0, 0.0, 0.0), owner=True):
+        self.task = task
+        self.cfg = cfg or WipeConfig()
+        self.force_cfg = (force_cfg or ForceControlConfig()).validate()
+        self.tool_length = float(tool_length)
+        self.mobile = bool(mobile)
+        self.owner = bool(owner)
+        self.profile = task.profile()
+        self.geometry = task.geometry
+        self.start_xy = self.geometry.points[0]
+        self.end_xy = self.geometry.points[-1]
+        self.regulator = ForceRegulator(self.force_cfg, task.force) if owner else None
+        self.carriage_mode = self.mobile and self.cfg.base_mode == 'carriage'
+        self.servo = (BaseServo(self.cfg.base_gain, base_max_velocity,
+                                self.cfg.base_acceleration) if self.mobile else None)
+        self.normal = np.array([0.0, 0.0, 1.0])
+        self.lowpass = None
+        self.started = False
+
+    # -------------------------------------------------------------------------------------
+    def start(self, t, position, rotation, base=None):
+        """Begin the task now from the hand pose (and base pose).
+
+        :param t: time, s
+        :param position: ``(3,)`` hand position, world
+        :param rotation: ``(3, 3)`` hand rotation, world
+        :param base: ``(3,)`` base pose ``x, y, yaw`` (mobile)
+        """
+        task, cfg = self.task, self.cfg
+        self.t0 = float(t)
+        self.pos0 = np.asarray(position, dtype=float).copy()
+        rot = np.asarray(rotation, dtype=float)
+        if task.orientation is not None:
+            from .rotations import quat_to_matrix
+            self.rotation = np.asarray(quat_to_matrix(task.orientation), dtype=float)
+        else:
+            self.rotation = rot_z_down(rot[:, 0])
+        self.hover_z = task.table.height + self.tool_length + cfg.hover_clearance
+        self.hover = np.array([*self.start_xy, self.hover_z])
+        self.travel = float(np.linalg.norm(self.hover - self.pos0))
+        self.base0 = (np.asarray(base, dtype=float).copy() if self.mobile and base is not None
+                      else np.zeros(3))
+        self.base_yaw = float(self.base0[2])
+        self.offset = self.start_xy - self.base0[:2]
+        self.phase = HOVER
+        self.t_phase = self.t0
+        self.surface_z = None
+        self.events = {'start': self.t0, 'hover_end': None, 'touch_time': None,
+                       'stroke_start': None, 'stroke_end': None, 'surface_z': None}
+        self.finished = False
+        self.prev_pos = None
+        self.lowpass = None
+        if self.regulator is not None:
+            self.regulator.reset()
+        if self.servo is not None:
+            self.servo.twist = np.zeros(3)
+        self.started = True
+
+    # -------------------------------------------------------------------------------------
+    def update(self, t, position, tcp, dt):
+        """Advance the phase machine by one tick (owner only).
+
+        :param t: time, s
+        :param position: ``(3,)`` hand position, world
+        :param tcp: ``(3,)`` tool centre point, world
+        :param dt: time since the previous call, s
+        :returns: the phase code
+        """
+        cfg = self.cfg
+        pos = np.asarray(position, dtype=float)
+        vel = (0.0 if self.prev_pos is None or dt <= 0
+               else float(np.linalg.norm(pos - self.prev_pos)) / dt)
+        self.prev_pos = pos.copy()
+        ph = self.phase
+        if ph == HOVER:
+            near = np.linalg.norm(pos - self.hover) < cfg.hover_tolerance
+            arrived = cfg.travel_speed * (t - self.t0) >= self.travel
+            if arrived and ((near and vel < cfg.hover_speed)
+                            or t - self.t0 >= cfg.hover_timeout):
+                self._enter(DESCEND, t, 'hover_end')
+                if self.regulator is not None:
+                    self.regulator.start_approach()
+        elif ph == DESCEND and self.regulator is not None and self.regulator.mode == CONTACT:
+            self._enter(SETTLE, t, 'touch_time')
+            self.surface_z = float(pos[2])
+            self.events['surface_z'] = self.surface_z
+        elif ph == SETTLE and t - self.t_phase >= cfg.settle_time:
+            self._enter(STROKE, t, 'stroke_start')
+        elif ph == STROKE and t - self.t_phase >= self.profile.duration:
+            self._enter(DONE, t, 'stroke_end')
+        elif ph == DONE and t - self.t_phase >= cfg.end_hold and (
+                np.linalg.norm(np.asarray(tcp, float)[:2] - self.end_xy) <= cfg.end_tolerance
+                or t - self.t_phase >= cfg.end_timeout):
+            self.finished = True
+        return self.phase
+
+    def _enter(self, phase, t, event):
+        self.phase = phase
+        self.t_phase = float(t)
+        self.events[event] = float(t)
+
+    def state(self):
+        """The phase machine's state (what a follower needs), a plain dict."""
+        return {'phase': int(self.phase), 't_phase': self.t_phase, 't0': self.t0,
+                'surface_z': self.surface_z, 'finished': bool(self.finished),
+                'events': dict(self.events)}
+
+    def apply_state(self, state):
+        """Follower: take the owner's phase machine state (:meth:`state`).
+
+        :param state: dict
+        """
+        self.phase = int(state['phase'])
+        self.t_phase = float(state['t_phase'])
+        self.surface_z = state.get('surface_z')
+        self.finished = bool(state.get('finished', False))
+        self.events.update(state.get('events') or {})
+
+    # -------------------------------------------------------------------------------------
+    def arc_ref(self, t):
+        """Arc length the reference has reached at ``t`` (0 before the stroke), m."""
+        if self.phase < STROKE or self.events['stroke_start'] is None:
+            return 0.0
+        return float(self.profile.arc_at(t - self.events['stroke_start']))
+
+    def reference_xy(self, t):
+        """The path point of the reference at ``t``, ``(2,)``."""
+        return self.geometry.point_at(self.arc_ref(t)) if self.phase >= SETTLE \
+            else self.start_xy.copy()
+
+    def approach_speed(self, tcp):
+        """Descent speed for the tool centre ``tcp`` (slow for the last ``slow_gap``), m/s."""
+        gap = float(tcp[2]) - self.task.table.height
+        return self.force_cfg.approach_speed if gap > self.cfg.slow_gap else self.cfg.touch_speed
+
+    def carriage(self, tt):
+        """Scheduled base poses ``(M, 3)`` at times ``tt``: still until the stroke, then moving
+        with the reference point."""
+        tt = np.atleast_1d(np.asarray(tt, dtype=float))
+        out = np.repeat(self.base0[None], len(tt), 0)
+        ts = self.events['stroke_start']
+        if ts is None and self.phase == SETTLE:
+            ts = self.t_phase + self.cfg.settle_time
+        if ts is not None:
+            out[:, :2] += self.profile.point_at(tt - ts) - self.start_xy
+        return out
+
+    def carriage_twist(self, tt):
+        """Scheduled base twists ``(M, 3)`` (base frame) at times ``tt``."""
+        d = 1e-3
+        tt = np.atleast_1d(np.asarray(tt, dtype=float))
+        v = (self.carriage(tt + d) - self.carriage(tt - d)) / (2 * d)
+        c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)
+        return np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1],
+                                v[:, 2]])
+
+    def targets(self, t, position, tcp, step_times):
+        """The planner's per-step targets for a plan starting at ``t``.
+
+        :param t: time, s
+        :param position: ``(3,)`` hand position now, world
+        :param tcp: ``(3,)`` tool centre now, world
+        :param step_times: ``(H,)`` rollout step end times after the plan's start, s
+        :returns: ``(points (H, 3), base_points (H, 2) or None)`` for
+            :meth:`WipePathCost.set_targets` (base points only for ``base_mode: planner``)
+        """
+        steps = np.asarray(step_times, dtype=float)
+        th = t + steps
+        h = len(steps)
+        if self.phase == HOVER:
+            frac = np.clip(self.cfg.travel_speed * (th - self.t0) / max(self.travel, 1e-9),
+                           0.0, 1.0)
+            pts = self.pos0[None] + frac[:, None] * (self.hover - self.pos0)[None]
+        elif self.phase == DESCEND or self.surface_z is None:
+            z = float(position[2]) - self.approach_speed(tcp) * steps
+            pts = np.column_stack([np.tile(self.start_xy, (h, 1)), z])
+        else:
+            if self.phase == SETTLE or self.events['stroke_start'] is None:
+                xy = np.tile(self.start_xy, (h, 1))
+            else:
+                xy = self.profile.point_at(th - self.events['stroke_start'])
+            pts = np.column_stack([xy, np.full(h, self.surface_z)])
+        base_pts = None
+        if self.carriage_mode:
+            pts[:, :2] -= self.carriage(th)[:, :2] - self.carriage(t)[0, :2]
+        elif self.mobile:
+            base_pts = pts[:, :2] - self.offset
+        return pts, base_pts
+
+    def base_reference(self, reference, base, t):
+        """Carriage: the reference with its base knots on the schedule, carried from the
+        measured base (others: unchanged).
+
+        :param reference: :class:`~hmppi_ros.core.types.Reference`
+        :param base: ``(3,)`` measured base pose
+        :param t: time of the plan, s
+        """
+        if not self.carriage_mode or reference.base is None:
+            return reference
+        from dataclasses import replace
+        err = np.asarray(base, dtype=float) - self.carriage(t)[0]
+        return replace(reference, base=self.carriage(reference.times) + err,
+                       base_vel=self.carriage_twist(reference.times))
+
+    def base_twist(self, t, base, dt, reference=None):
+        """The base twist to command (mobile): :class:`BaseServo` on the schedule (carriage)
+        or on the planner's base reference.
+
+        :param t: time, s
+        :param base: ``(3,)`` measured base pose
+        :param dt: command period, s
+        :param reference: the planner's reference (``base_mode: planner``)
+        :returns: ``(3,)``
+        """
+        if self.carriage_mode:
+            return self.servo.command(self.carriage(t)[0], self.carriage_twist(t)[0], base, dt)
+        if reference is None or reference.base is None:
+            return self.servo.command(base, np.zeros(3), base, dt)
+        times = reference.times
+        pose = np.array([np.interp(t, times, reference.base[:, i]) for i in range(3)])
+        i = int(np.clip(np.searchsorted(times, t, side='right') - 1, 0, len(times) - 1))
+        twist = (np.zeros(3) if reference.base_vel is None
+                 else np.asarray(reference.base_vel[i], dtype=float))
+        return self.servo.command(pose, twist, base, dt)
+
+    # -------------------------------------------------------------------------------------
+    def sense(self, force_world, dt):
+        """Low-pass the sensed normal force (the external force on the tool, world).
+
+        :param force_world: ``(3,)`` N, or None before the first reading (0)
+        :param dt: sample period of the readings, s
+        :returns: filtered normal force, N (> 0: the surface pushes the tool up)
+        """
+        if force_world is None:
+            return 0.0
+        if self.lowpass is None:
+            self.lowpass = LowPass(self.force_cfg.filter_cutoff, dt)
+        return self.lowpass(float(self.normal @ np.asarray(force_world, dtype=float)))
+
+    def torque(self, law, t, q, qd, command, rotation, tcp, f_sensed, dt, base_yaw=0.0):
+        """The hybrid eq. 1 for this tick (owner): the regulator updated, then the law.
+
+        :param law: :class:`HybridForceLaw`
+        :param t: time, s
+        :param q: ``(n,)`` measured joints
+        :param qd: ``(n,)``
+        :param command: an object with ``q_des``, ``qd_des``, ``qdd`` (the controller's)
+        :param rotation: ``(3, 3)`` hand rotation, world
+        :param tcp: ``(3,)`` tool centre, world
+        :param f_sensed: filtered sensed normal force, N
+        :param dt: command period, s
+        :param base_yaw: mobile: base heading (the law works in the arm base frame)
+        :returns: ``(tau (n,), mode, f_cmd)``
+        """
+        mode, f_cmd = self.regulator.update(t, f_sensed, dt)
+        to_arm = _yaw_matrix_t(base_yaw) if self.mobile else np.eye(3)
+        tau = law.torque(q, qd, command.q_des, command.qd_des, command.qdd, mode,
+                         to_arm @ self.normal, f_cmd, approach_speed=self.approach_speed(tcp),
+                         rotation=to_arm @ np.asarray(rotation, float),
+                         rotation_des=to_arm @ self.rotation)
+        return tau, mode, f_cmd

@@ -3,6 +3,8 @@
 Usage::
 
     hmppi experiment compare [--config F] [--goals F] [--out DIR] [--ros] [--seed N]
+    hmppi experiment wipe --task FILE [--config fixed|mobile] [--mode MODE ...] [--force N]
+        [--out DIR]          (issue 12; its own options, experiments/wipe.py)
     python -m hmppi_ros.experiments.cli push --out results/push
 
 ``hmppi_ros.tools.cli`` delegates ``hmppi experiment ...`` to :func:`main`.
@@ -23,8 +25,10 @@ def build_parser(prog='hmppi experiment'):
     p = argparse.ArgumentParser(
         prog=prog, description='Run an experiment in lock-step on sim time (or over the ROS '
         'stack with --ros) and write DIR/results.json, DIR/report.md and PNG plots.')
-    p.add_argument('name', choices=sorted(EXPERIMENTS),
-                   help='; '.join(f'{k}: {v.description}' for k, v in sorted(EXPERIMENTS.items())))
+    p.add_argument('name', choices=sorted(EXPERIMENTS) + ['wipe'],
+                   help='; '.join(f'{k}: {v.description}' for k, v in sorted(EXPERIMENTS.items()))
+                   + '; wipe: force-attending strokes from a task file (hmppi experiment wipe '
+                   '--help)')
     p.add_argument('--config', help='the robot\'s node config: fixed, mobile, iiwa (config/'
                    'fixed_base.yaml, config/mobile_base.yaml, config/iiwa.yaml) or a ROS '
                    'parameter YAML FILE; default: the experiment\'s (fixed, or mobile for '
@@ -40,12 +44,12 @@ def build_parser(prog='hmppi experiment'):
     p.add_argument('--timeout', type=float, help='per-trial timeout, sim s')
     p.add_argument('--max-goals', type=int, help='use only the first N goals (quick runs)')
     p.add_argument('--no-snapshots', action='store_true', help='skip the snapshot strips')
+    p.add_argument('--record', action='store_true', help='save each trial as DIR/recordings/'
+                   'MODE_NN_GOAL.mcap (ROS 2 schemas; replay: hmppi view --replay FILE)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='config override, e.g. hmppi_planner.rate=20 (YAML value); repeatable')
     return p
 
-    p.add_argument('--record', action='store_true', help='save each trial as DIR/recordings/'
-                   'MODE_NN_GOAL.mcap (ROS 2 schemas; replay: hmppi view --replay FILE)')
 
 def parse_overrides(items):
     """Turn ``node.param=value`` strings into ``{node: {param: value}}``.
@@ -71,6 +75,9 @@ def main(argv=None):
     :param argv: arguments after ``experiment`` (default ``sys.argv[1:]``)
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['wipe']:
+        from .wipe import main as wipe_main
+        return wipe_main(argv[1:])
     args = build_parser().parse_args(argv)
     from ..core.config import ConfigError
     from .goals import GoalFileError
@@ -81,6 +88,7 @@ def main(argv=None):
             args.name, config=args.config, goals_file=args.goals, out_dir=args.out,
             seed=args.seed, modes=args.modes, ros=args.ros, timeout=args.timeout,
             snapshots=not args.no_snapshots, max_goals=args.max_goals, overrides=overrides,
+            record=args.record,
             command='hmppi experiment ' + ' '.join(shlex.quote(a) for a in argv))
     except (GoalFileError, ConfigError, ValueError) as exc:
         print(f'hmppi experiment: error: {exc}', file=sys.stderr)
@@ -88,7 +96,6 @@ def main(argv=None):
     except KeyboardInterrupt:
         print('hmppi experiment: interrupted', file=sys.stderr)
         return 130
-            record=args.record,
     out = result['meta']
     for mode, s in result['summary'].items():
         if not isinstance(s, dict) or 'trials' not in s:

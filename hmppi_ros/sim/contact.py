@@ -1,8 +1,9 @@
 """Contact for force tasks: a table the hand may touch, soft tool contact, a wrist F/T sensor.
 
 Everything here works on an existing :class:`~hmppi_ros.sim.world.World` through its PyBullet
-client (``world.client_id``, ``world.body``), so it can move into the world later without
-changing what it does (issue 12; docs/force.md):
+client (``world.client_id``, ``world.body``); the world uses it through
+:meth:`~hmppi_ros.sim.world.World.add_task_table` and its contact methods (issue 12;
+docs/force.md):
 
 - :func:`add_table`: a static box standing on the floor, its top at ``height``, the world-file
   ``contact: allowed`` semantics (DESIGN §7): the tool may touch it, any other robot link
@@ -216,3 +217,31 @@ class ContactSensor:
             if lo[2] < low:
                 low = lo[2]
         return float(st[4][2] - low)
+
+
+def draw_path(world, points, height, width=0.006, color=(0.1, 0.6, 0.9, 1.0)):
+    """Draw a path on a table top for snapshots: visual-only boxes (no collision shape).
+
+    :param world: :class:`~hmppi_ros.sim.world.World`
+    :param points: ``(N, 2)`` polyline, world, m
+    :param height: the table top, m
+    :param width: stripe width, m
+    :param color: RGBA
+    :returns: the PyBullet body ids
+    """
+    cid = world.client_id
+    pts = np.asarray(points, dtype=float)
+    bodies = []
+    for a, b in zip(pts[:-1], pts[1:]):
+        d = b - a
+        length = float(np.linalg.norm(d))
+        yaw = math.atan2(d[1], d[0])
+        shape = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[length / 2, width / 2, 0.0005],
+                                     rgbaColor=list(color), physicsClientId=cid)
+        mid = (a + b) / 2.0
+        bodies.append(pb.createMultiBody(
+            baseMass=0.0, baseVisualShapeIndex=shape,
+            basePosition=[float(mid[0]), float(mid[1]), float(height) + 0.0006],
+            baseOrientation=[0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)],
+            physicsClientId=cid))
+    return bodies

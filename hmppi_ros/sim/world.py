@@ -33,6 +33,7 @@ import pybullet as pb
 import pybullet_data
 
 from . import wheels as wh
+from . import contact as ct
 from .assets import robot_urdf_text, swerve_joints, write_temp_urdf
 from .dynamics import PyBulletDynamics
 from .wrench import WrenchSchedule
@@ -126,6 +127,10 @@ class World:
         self._put_initial_state()
         self.wrenches = WrenchSchedule(self.dt, self.link_names)
         self._dynamics = None
+        #: wrist sensor and tool contact (:class:`~hmppi_ros.sim.contact.ContactSensor`),
+        #: made by the first :meth:`add_task_table`
+        self.contact = None
+        self._tables = []
         self._reset_counters()
 
     # ---------------------------------------------------------------------------------------
@@ -511,6 +516,84 @@ class World:
         st = pb.getLinkState(self.body, idx, computeForwardKinematics=True,
                              physicsClientId=self._cid)
         return np.asarray(st[4]), np.asarray(st[5])
+
+    # ---------------------------------------------------------------------------------------
+    # Force tasks (issue 12, docs/force.md): a table, the wrist sensor, the tool contact.
+
+    def add_task_table(self, table):
+        """Add a task's table (``contact: allowed`` for the tool) and the wrist sensor.
+
+        The first table enables the F/T sensor on the joint into the description's
+        ``ft_link`` and sets the tool links' contact stiffness and damping
+        (``tool_contact_stiffness``, ``tool_contact_damping``); the top gets
+        ``table_friction``.
+
+        :param table: :class:`~hmppi_ros.core.task.Table` (``position``, ``size``,
+            ``height``)
+        :returns: the PyBullet body id
+        :raises ValueError: a non-positive size or height
+        """
+        body = ct.add_table(self, table, friction=float(self.cfg.table_friction))
+        if self.contact is None:
+            self.contact = ct.ContactSensor(self, self.robot.ft_link, [body],
+                                            stiffness=float(self.cfg.tool_contact_stiffness),
+                                            damping=float(self.cfg.tool_contact_damping))
+        else:
+            self.contact.add_table(body)
+        self._tables.append(body)
+        return body
+
+    def remove_task_tables(self):
+        """Remove every task table (the sensor and the tool contact settings stay)."""
+        for body in self._tables:
+            pb.removeBody(body, physicsClientId=self._cid)
+        self._tables = []
+        if self.contact is not None:
+            self.contact.tables = ()
+
+    @property
+    def has_table(self):
+        """True while a task table is in the world."""
+        return bool(self._tables)
+
+    def _contact(self):
+        if self.contact is None:
+            raise RuntimeError('no task table: call add_task_table() first')
+        return self.contact
+
+    def wrench(self):
+        """Wrist F/T reading in the ``ft_link`` frame: ``(force (3,), torque (3,))``, N, N*m."""
+        return self._contact().wrench()
+
+    def tool_force_world(self, wrench=None):
+        """External force on the tool from the wrist sensor, world frame, ``(3,)`` N."""
+        return self._contact().tool_force_world(wrench)
+
+    def table_force(self):
+        """True summed normal force between the robot and the task tables, N."""
+        return self._contact().table_force()
+
+    def contact_summary(self):
+        """``(tool force N, centre (3,) or None, disallowed points, tool points)``."""
+        return self._contact().contact_summary()
+
+    def tool_length(self):
+        """Sensor frame to the tool's lowest point (measured on the current pose), m."""
+        return self._contact().tool_length()
+
+    @property
+    def tool_mass(self):
+        """Mass of the tool (the ``ft_link`` and below), kg."""
+        return self._contact().tool_mass
+
+    def draw_path(self, points, height):
+        """Draw a path on a table top (visual only) for snapshots.
+
+        :param points: ``(N, 2)`` polyline, world, m
+        :param height: table top, m
+        :returns: the body ids
+        """
+        return ct.draw_path(self, points, height)
 
     # ---------------------------------------------------------------------------------------
     # Model, reset, pose edits.
