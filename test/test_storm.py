@@ -6,12 +6,16 @@ at the next planner tick, i.e. perfect tracking by the low level), which is how 
 uses the plan: what is tested is the quality of the reference the controller receives.
 """
 
+import math
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
 
 from hmppi_ros.core.config import config_path, load_config, PlannerConfig
 from hmppi_ros.core.description import load_robot
+from hmppi_ros.core.mppi import MPPI
 from hmppi_ros.core.robot import ArmKinematics
 from hmppi_ros.core.rotations import matrix_to_quat
 from hmppi_ros.core.sampling import halton_gaussian, interpolation_matrix, KnotNoise
@@ -156,7 +160,16 @@ def test_plan_contract(planner, fixed_cfg):
     for key in ('cost', 'mean_cost', 'ess', 'compute_ms'):
         assert np.isfinite(plan.info[key])
     assert 1.0 <= plan.info['ess'] <= fixed_cfg.num_samples
-    assert plan.info['cost'] <= plan.info['mean_cost'] + 1e-3
+    # 'cost' and 'mean_cost' are eq. 19's discounted totals of the best sample and of sample 0
+    # (the incoming mean): re-summed here from the per-step costs with gamma^h written out.
+    per_step, _ = planner.rollout_costs(planner.actions)
+    per_step = per_step.double().numpy()
+    gamma = fixed_cfg.discount
+    totals = [sum(gamma ** j * c[j] for j in range(h)) for c in per_step]
+    best = plan.info['best_index']
+    assert plan.info['cost'] == pytest.approx(totals[best], rel=1e-5)
+    assert plan.info['mean_cost'] == pytest.approx(totals[0], rel=1e-5)
+    assert totals[best] == pytest.approx(min(totals), rel=1e-5)
 
 
 def test_samples_hold_mean_best_and_zero_sequences(fixed_cfg):
@@ -174,17 +187,31 @@ def test_samples_hold_mean_best_and_zero_sequences(fixed_cfg):
 
 
 def test_shift_follows_elapsed_time_on_nonuniform_grid(fixed_cfg):
+    # The configured grid, by hand: ten steps of 0.02 s, then 0.02 -> 0.1 s in ten (step
+    # 0.08 / 9), so knots 0, 0.02, ..., 0.2, 0.22, 0.2489, 0.2867, 0.3333, 0.3889, 0.4533,
+    # 0.5267, 0.6089, 0.7, 0.8 s.
     p = StormPlanner(fixed_cfg)
     h = fixed_cfg.horizon
+    assert h == 20
+    np.testing.assert_allclose(p.knot_times[10:], [0.2, 0.22, 0.24889, 0.28667, 0.33333,
+                                                   0.38889, 0.45333, 0.52667, 0.60889, 0.7,
+                                                   0.8], atol=1e-5)
+    # New step i takes the old action in force at its midpoint + elapsed. For 0.1 s: the
+    # midpoints 0.01 .. 0.19 of steps 0-9 move to 0.11 .. 0.29 (steps 5, 6, 7, 8, 9, 10, 11,
+    # 12, 12, 13); the midpoints 0.21, 0.2344, 0.2678, 0.31, 0.3611, 0.4211, 0.49, 0.5678,
+    # 0.6544, 0.75 of steps 10-19 move to 0.31 .. 0.85 (steps 13, 14, 14, 15, 16, 16, 17, 18,
+    # 19, and past the horizon the last action repeats: 19).
     p.mean = torch.arange(h, dtype=p.dtype).expand(N, h).clone()
+    p.best = p.mean.clone()
     p._shift(0.1)
-    knots = np.concatenate([[0.0], np.cumsum(p.dt)])
-    expected = []
-    for i in range(h):
-        t = knots[i] + p.dt[i] / 2 + 0.1
-        expected.append(min(int(np.searchsorted(knots[1:], t, side='right')), h - 1))
-    assert expected[:5] == [5, 6, 7, 8, 9]
-    np.testing.assert_allclose(p.mean[0].numpy(), expected)
+    by_hand = [5, 6, 7, 8, 9, 10, 11, 12, 12, 13, 13, 14, 14, 15, 16, 16, 17, 18, 19, 19]
+    np.testing.assert_array_equal(p.mean[0].numpy(), by_hand)
+    np.testing.assert_array_equal(p.best[3].numpy(), by_hand)     # the previous best too
+    # 0.02 s (one base step): steps 0-12 move by one; 0.31 + 0.02 = 0.33 stays in step 13,
+    # and every later midpoint + 0.02 stays in its own step.
+    p.mean = torch.arange(h, dtype=p.dtype).expand(N, h).clone()
+    p._shift(0.02)
+    np.testing.assert_array_equal(p.mean[0].numpy(), list(range(1, 14)) + list(range(13, 20)))
     before = p.mean.clone()
     p._shift(0.0)
     torch.testing.assert_close(p.mean, before)
@@ -201,15 +228,49 @@ def test_deterministic_for_a_seed(fixed_cfg):
     np.testing.assert_array_equal(plans[0], plans[1])
 
 
-def test_update_cov_adapts_std(fixed_cfg):
+def test_covariance_update_eq26_by_hand():
+    # Eq. 26, diagonal per step: sigma^2 <- (1 - a_s) sigma^2 + a_s sum_k w_k (u_k - mu)^2 with
+    # mu the mean just updated by eq. 25, then floored at min_std. A bare core, float64:
+    # K = 3, H = 2, beta = 1, a_mu = a_s = 0.5, min_std = 0.05.
+    cfg = SimpleNamespace(num_samples=3, temperature=1.0, step_size_mean=0.5, costs=[],
+                          arm_mount=list(FIXED.arm_mount), dtype='float64', device='cpu')
+    std = np.ones((N, 2))
+    std[0] = [2.0, 1.0]
+    std[1] = [0.06, 0.06]
+    m = MPPI(cfg, FIXED, [0.1, 0.1], [100.0] * N, std=std, update_cov=True, step_size_cov=0.5,
+             min_std=0.05)
+    m.reset_warm_start()
+    m.mean[0] = torch.tensor([1.0, 0.0], dtype=torch.float64)
+    a = torch.zeros(N, 3, 2, dtype=torch.float64)
+    a[0, :, 0] = torch.tensor([1.0, 8.0, 15.0])
+    a[0, :, 1] = torch.tensor([0.0, 0.0, 7.0])
+    # Totals S = [0, ln 2, ln 4] -> w ~ [1, 1/2, 1/4] = [4/7, 2/7, 1/7].
+    s = torch.tensor([0.0, math.log(2.0), math.log(4.0)], dtype=torch.float64)
+    m.update(a, torch.stack([s / 2, s / 2], 1))
+    # Joint 0, step 0: sum w u = (4 + 16 + 15) / 7 = 5; mu = 0.5 * 1 + 0.5 * 5 = 3;
+    # u - mu = [-2, 5, 12]; sum w (u - mu)^2 = (16 + 50 + 144) / 7 = 30;
+    # sigma^2 = 0.5 * 4 + 0.5 * 30 = 17.
+    # Step 1: sum w u = 1; mu = 0.5; u - mu = [-0.5, -0.5, 6.5];
+    # sum w (u - mu)^2 = (1 + 0.5 + 42.25) / 7 = 6.25; sigma^2 = 0.5 * 1 + 0.5 * 6.25 = 3.625.
+    np.testing.assert_allclose(m.mean[0].numpy(), [3.0, 0.5], rtol=1e-12)
+    np.testing.assert_allclose(m.std[0].numpy(), [math.sqrt(17.0), math.sqrt(3.625)],
+                               rtol=1e-12)
+    # Joint 1: every sample at the mean, sigma^2 = 0.5 * 0.0036 -> 0.042 < min_std: floored.
+    np.testing.assert_allclose(m.std[1].numpy(), [0.05, 0.05], rtol=1e-12)
+    # The rest: sigma^2 = 0.5 * 1 -> sqrt(0.5).
+    np.testing.assert_allclose(m.std[2:].numpy(), math.sqrt(0.5), rtol=1e-12)
+
+
+def test_planner_wires_the_covariance_update(fixed_cfg):
     cfg = load_config(config_path('fixed'), 'hmppi_planner')
     cfg.update_cov = True
     p = StormPlanner(cfg)
+    assert p.update_cov and p.alpha_sigma == cfg.step_size_cov and p.min_std == cfg.min_std
     p.set_state(ready_state())
     p.optimize()
     assert p.std.shape == (N, cfg.horizon)
-    assert float(p.std.min()) >= cfg.min_std - 1e-7
     assert not torch.allclose(p.std, p.init_std)
+    assert not StormPlanner(fixed_cfg).update_cov, 'off by default (STORM keeps it fixed)'
 
 
 def run_closed_loop(planner, goal, t_end=5.0, period=0.1):
