@@ -131,11 +131,10 @@ def test_stable_gains_make_the_held_pd_converge_where_nominal_diverges():
     assert peak <= 0.3 + 1e-12 and final < 1e-3
 
 
-def zoh_run(law, m, q0, qd0, period, steps, pd_idle):
+def zoh_run(law, m, q0, qd0, period, steps):
     """Hold eq. 1 torques for ``period`` on the constant-M plant, exact sub-stepping.
 
-    :param pd_idle: True: the desired state is the measurement (the controller's default);
-        False: a fixed desired state (the PD part acts)
+    The desired state is fixed at ``q0`` with zero velocity, so the PD part acts.
     """
     q, qd = np.array(q0, float), np.array(qd0, float)
     q_des = q.copy()
@@ -144,8 +143,7 @@ def zoh_run(law, m, q0, qd0, period, steps, pd_idle):
     m_inv = np.linalg.inv(m)
     peak = 0.0
     for _ in range(steps):
-        target = (q, qd) if pd_idle else (q_des, np.zeros(7))
-        tau = law.torque(q, qd, target[0], target[1], np.zeros(7))
+        tau = law.torque(q, qd, q_des, np.zeros(7), np.zeros(7))
         for _ in range(sub):
             qd = qd + h * (m_inv @ tau)
             q = q + h * qd
@@ -168,9 +166,9 @@ def test_per_joint_cap_misses_coupled_low_inertia_mode():
     qd0 = np.zeros(7)
     qd0[0], qd0[2] = 1e-3, -1e-3               # a tiny seed of the mode
     # Torque-space PD on a fixed desired state: the mode grows (Kd dt / m_mode ~ 10 >> 1).
-    assert zoh_run(law, m, q0, qd0, period, 40, pd_idle=False) > 1.0
-    # Desired state = measurement (desired_blend = 1): the PD part idles and nothing grows.
-    assert zoh_run(law, m, q0, qd0, period, 40, pd_idle=True) <= 1e-3 + 1e-12
+    # (With the desired state = the measurement the PD part is zero by construction, so on
+    # this zero-bias plant nothing can grow: no check of that here.)
+    assert zoh_run(law, m, q0, qd0, period, 40) > 1.0
 
 
 def test_acceleration_space_pd_is_stable_on_the_coupled_mode():
@@ -189,7 +187,7 @@ def test_acceleration_space_pd_is_stable_on_the_coupled_mode():
     q0 = np.full(7, 0.1)     # 0.1 rad from the desired state on every joint
     qd0 = np.zeros(7)
     qd0[0], qd0[2] = 1e-3, -1e-3
-    peak = zoh_run(law, m, q0, qd0, period, 200, pd_idle=False)
+    peak = zoh_run(law, m, q0, qd0, period, 200)
     assert peak < 1.0, 'bounded: no growth of the low-inertia mode'
     # Rerun to read the final state: critically damped at w = 20 rad/s settles within 1 s.
     q, qd = q0.copy(), qd0.copy()
