@@ -117,10 +117,20 @@ def test_turn_in_place(world, kin):
     assert s.base[2] == pytest.approx(1.0, abs=0.1)
     assert np.hypot(s.base[0], s.base[1]) < 0.02
     steer, speed = world.wheel_state()
-    steer_map, speed_map = SW.twist_to_wheels((0.0, 0.0, 0.5))
-    np.testing.assert_allclose(world.wheel_targets[0], steer_map)
-    np.testing.assert_allclose(steer, steer_map, atol=0.01)
-    np.testing.assert_allclose(speed, speed_map, rtol=0.03)
+    # By hand: wheels at (+-0.19, +-0.17) m (front-left, front-right, rear-left, rear-right),
+    # r = 0.05 m. Turning at w, a wheel at (hx, hy) moves along w (-hy, hx): perpendicular to
+    # its radius, 0.5 * hypot(0.19, 0.17) = 0.1275 m/s. Front-left (-0.085, 0.095) points
+    # backwards, so from rest it steers to the opposite direction within +-pi/2 and spins
+    # backwards: steer -atan(0.19 / 0.17), speed -2.5495 rad/s; the others by symmetry.
+    np.testing.assert_allclose(ROBOT.base.wheel_positions,
+                               [[0.19, 0.17], [0.19, -0.17], [-0.19, 0.17], [-0.19, -0.17]])
+    assert ROBOT.base.wheel_radius == 0.05
+    a = math.atan2(0.19, 0.17)                        # 0.8411 rad
+    v = 0.5 * math.hypot(0.19, 0.17) / 0.05           # 2.5495 rad/s
+    np.testing.assert_allclose(world.wheel_targets[0], [-a, a, a, -a], atol=1e-12)
+    np.testing.assert_allclose(world.wheel_targets[1], [-v, v, -v, v], rtol=1e-12)
+    np.testing.assert_allclose(steer, [-a, a, a, -a], atol=0.01)
+    np.testing.assert_allclose(speed, [-v, v, -v, v], rtol=0.03)
     assert_hand_matches_fk(world, kin)
 
 
@@ -132,9 +142,12 @@ def test_combined_twist_and_read_out(world, kin):
     s = world.state()
     np.testing.assert_allclose(s.base_vel, twist, atol=0.01)
     steer, speed = world.wheel_state()
-    steer_map, speed_map = SW.twist_to_wheels(twist)
-    np.testing.assert_allclose(steer, steer_map, atol=0.01)
-    np.testing.assert_allclose(speed, speed_map, rtol=0.03)
+    # By hand: wheel (hx, hy) moves at (vx - w hy, vy + w hx) = (0.3 -+ 0.085, 0.2 +- 0.095):
+    # FL (0.215, 0.295), FR (0.385, 0.295), RL (0.215, 0.105), RR (0.385, 0.105) m/s, all
+    # forward, so no wheel folds; steer = atan2(vy_i, vx_i), speed = |v_i| / 0.05.
+    contact = np.array([[0.215, 0.295], [0.385, 0.295], [0.215, 0.105], [0.385, 0.105]])
+    np.testing.assert_allclose(steer, np.arctan2(contact[:, 1], contact[:, 0]), atol=0.01)
+    np.testing.assert_allclose(speed, np.hypot(contact[:, 0], contact[:, 1]) / 0.05, rtol=0.03)
     # Odometry from the measured wheels agrees with the body read-out.
     np.testing.assert_allclose(SW.wheels_to_twist(steer, speed), twist, atol=0.01)
     assert_hand_matches_fk(world, kin)
