@@ -1,9 +1,11 @@
 """Energy cost (eq. 28-31) against hand computations, and the Energy-MPPI closed loop.
 
-The closed loops run in pure core: the plant integrates the commanded ``qdd`` (and base twist)
-with semi-implicit Euler at the controller rate (200 Hz), so they show what the controller
-alone does: track a reference polyline, reach its end, and come back onto it after the state
-is displaced by 0.1 rad on every joint.
+Most closed loops run in pure core: the plant integrates the commanded ``qdd`` (and base twist)
+with semi-implicit Euler at the controller rate (200 Hz), the controller's own model, so they
+show what the optimiser alone does: track a reference polyline, reach its end, and come back
+onto it after the state is displaced by 0.1 rad on every joint. One loop runs the controller
+against the PyBullet Panda instead (lock-step on sim time, eq. 1 computed torque held for the
+controller period, a push on the hand), where the plant is not the controller's model.
 """
 
 import math
@@ -12,12 +14,15 @@ import numpy as np
 import pytest
 import torch
 
-from hmppi_ros.core.config import ControllerConfig
+from hmppi_ros.core.computed_torque import make_computed_torque
+from hmppi_ros.core.config import config_path, ControllerConfig, load_config
 from hmppi_ros.core.costs import build_costs, CostContext, Rollout
 from hmppi_ros.core.description import load_robot
 from hmppi_ros.core.energy import EnergyController
-from hmppi_ros.core.rotations import wrap_angle
+from hmppi_ros.core.robot import ArmKinematics
+from hmppi_ros.core.rotations import matrix_to_quat, wrap_angle
 from hmppi_ros.core.types import Reference, RobotState
+from hmppi_ros.sim.world import World
 
 FIXED = load_robot('fixed')
 N = FIXED.n_joints
@@ -239,6 +244,57 @@ def test_closed_loop_tracks_reaches_end_and_recovers_from_displacement():
                   + 1e-6)
 
 
+def run_pybullet(ref, push_time, force, duration):
+    """Energy-MPPI against the PyBullet Panda, lock-step on sim time (as the runner wires it).
+
+    1 kHz physics; the controller every ``physics_rate / rate`` steps, its eq. 1 torque (the
+    simulator's own dynamics model, gains stable for that hold) held in between; at
+    ``push_time`` a wrench ``force`` on the hand for 0.2 s.
+
+    :returns: list of ``(t, polyline error, max joint error to the last knot)`` per command
+    """
+    sim_cfg = load_config(config_path('fixed'), 'hmppi_sim')
+    ctrl_cfg = load_config(config_path('fixed'), 'hmppi_controller')
+    world = World(sim_cfg)
+    try:
+        ctrl = EnergyController(ctrl_cfg)
+        ctrl.set_reference(ref)
+        div = int(round(sim_cfg.physics_rate / ctrl_cfg.rate))
+        law = make_computed_torque(world.dynamics_model(), ctrl_cfg, div * world.dt)
+        tau, log = np.zeros(N), []
+        for k in range(int(round(duration / world.dt))):
+            if k == int(round(push_time / world.dt)):
+                world.push(world.ee_link, force, duration=0.2)
+            if k % div == 0:
+                s = world.state()
+                cmd = ctrl.step(s)
+                tau = law.torque(s.q, s.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
+                log.append((s.time, polyline_error(s.q, ref.q),
+                            float(np.abs(s.q - ref.q[-1]).max())))
+            world.step(tau)
+        return log
+    finally:
+        world.close()
+
+
+def test_pybullet_closed_loop_recovers_from_a_push_and_reaches_the_end():
+    # The plant is PyBullet (its own inertias, Coriolis, gravity), not the controller's
+    # integrator: a 15 N sideways push on the hand for 0.2 s at 0.5 s, mid-path.
+    ref = curved_reference()
+    log = run_pybullet(ref, push_time=0.5, force=(0.0, 15.0, 0.0), duration=3.0)
+    before = max(e for t, e, _ in log if t < 0.5 - 1e-9)
+    peak = max(e for t, e, _ in log if t > 0.5 - 1e-9)
+    rec, stay = recovery_time([(t, e, d, None) for t, e, d in log], 0.7, tol=0.01)
+    end_error = log[-1][2]
+    print(f'\nPyBullet energy loop: tracking {before * 1e3:.2f} mrad, push peak '
+          f'{peak * 1e3:.1f} mrad, back within 10 mrad {rec:.3f} s after the push ended '
+          f'(then <= {stay * 1e3:.2f} mrad), final error to the end {end_error * 1e3:.2f} mrad')
+    assert before < 0.005
+    assert peak > 0.03, 'the push must move the arm off the path for the test to mean anything'
+    assert rec is not None and rec < 0.6 and stay < 0.01
+    assert end_error < 0.005, 'the controller must reach the end of the reference'
+
+
 def test_blend_one_makes_desired_state_the_measurement():
     # beta = 1: eq. 1's PD part idles at every command (see EnergyController).
     cfg = ControllerConfig()
@@ -345,19 +401,48 @@ def test_mobile_base_follows_reference_across_yaw_wrap():
     assert np.all(np.max(speeds, 0) <= np.array(cfg.base_max_velocity) + 1e-6)
 
 
-def test_task_pose_term_reuses_the_planner_pose_cost():
+def hand_pose(q):
+    """Hand position and rotation of the fixed Panda (float64 FK)."""
+    p, r = ArmKinematics(FIXED, dtype=torch.float64).forward(torch.as_tensor(q)[None])
+    return p[0].numpy(), r[0].numpy()
+
+
+@pytest.mark.parametrize('offset', [(0.0, 0.1, 0.0), (0.0, 0.0, -0.1)])
+def test_task_pose_term_pulls_the_hand_toward_the_planner_goal(offset):
+    # The controller's task_pose is the planner's pose term (eq. 20/21) under its own section.
     from hmppi_ros.core.costs import COST_TERMS
-    if 'pose' not in COST_TERMS:
-        pytest.skip('the planner pose term is not registered')
-    cfg = ControllerConfig()
-    cfg.costs = ['energy', 'joint_limits', 'velocity', 'task_pose']
-    cfg.task_pose.enabled = True
-    ctrl = EnergyController(cfg)
-    assert [t.name for t in ctrl.terms] == cfg.costs
-    ctrl.set_reference(curved_reference())
-    ctrl.set_goal([0.5, 0.2, 0.4], [1.0, 0.0, 0.0, 0.0])
-    cmd = ctrl.step(RobotState(READY.copy(), np.zeros(N), time=0.0))
-    assert np.all(np.isfinite(cmd.qdd)) and cmd.info['cost'] > 0
+    assert issubclass(COST_TERMS['task_pose'], COST_TERMS['pose'])
+    p0, r0 = hand_pose(READY)
+    goal = p0 + np.asarray(offset)
+
+    def run(task_weight):
+        cfg = ControllerConfig()
+        if task_weight:
+            cfg.costs = ['energy', 'joint_limits', 'velocity', 'task_pose']
+            cfg.task_pose.enabled = True
+            cfg.task_pose.weight = task_weight
+        ctrl = EnergyController(cfg)
+        z = np.zeros((1, N))
+        ctrl.set_reference(Reference(np.zeros(1), READY[None], z, z))    # hold the ready pose
+        ctrl.set_goal(goal, matrix_to_quat(r0))
+        q, qd = READY.copy(), np.zeros(N)
+        for k in range(100):                                              # 0.5 s at 200 Hz
+            cmd = ctrl.step(RobotState(q.copy(), qd.copy(), time=k / RATE))
+            qd = qd + cmd.qdd / RATE
+            q = q + qd / RATE
+        return hand_pose(q)[0] - p0
+
+    unit = np.asarray(offset) / 0.1
+    # Without the term the hold keeps the hand where it is (measured 0.1 mm).
+    assert np.linalg.norm(run(0.0)) < 1e-3
+    # Weighted to outweigh the hold, the hand goes to the goal, not just somewhere: measured
+    # 99.5 of the 100 mm along +y (0.3 mm off the line), 64.6 mm along -z (6.1 mm off).
+    moved = run(10.0)
+    along = float(moved @ unit)
+    across = float(np.linalg.norm(moved - along * unit))
+    print(f'\ntask_pose toward {offset}: {along * 1e3:.1f} mm along, {across * 1e3:.2f} mm off')
+    assert along > 0.05
+    assert across < 0.15 * along
 
 
 def test_mobile_first_heading_takes_the_reference_branch():
