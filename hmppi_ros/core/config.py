@@ -323,6 +323,12 @@ class WipeConfig:
     base_gain: float = param(2.0, 'mobile: BaseServo P gain', '1/s', lo=0.0)
     base_acceleration: list = param([0.5, 0.5, 1.0], 'mobile: BaseServo rate limits',
                                     'm/s^2, m/s^2, rad/s^2', lo=0.0, length=3)
+    tool_length: float = param(0.116, 'nodes: hand frame to the tool centre along the tool '
+                               'axis (the lock-step runner measures it; Panda hand 0.116)', 'm',
+                               lo=0.0, hi=1.0)
+    tool_mass: float = param(1.01, 'nodes: mass below the wrist sensor, removed from '
+                             'ft_sensor readings (Panda hand and fingers 1.01)', 'kg', lo=0.0,
+                             hi=50.0)
 
 
 # --------------------------------------------------------------------------------------------

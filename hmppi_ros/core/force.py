@@ -49,9 +49,9 @@ import torch
 from .config import ForceControlConfig, WipeConfig, WipePathCostConfig
 from .costs import CostTerm, register_cost
 
-__all__ = ['APPROACH', 'BaseServo', 'CONTACT', 'ForceControlConfig', 'ForceRegulator', 'FREE',
-           'HybridForceLaw', 'LowPass', 'MODES', 'WipeConfig', 'WipePathCost',
-           'WipePathCostConfig', 'WipeSession']
+__all__ = ['APPROACH', 'BaseServo', 'CONTACT', 'external_force', 'ForceControlConfig',
+           'ForceRegulator', 'FREE', 'HybridForceLaw', 'LowPass', 'MODES', 'ScoreLog',
+           'WipeConfig', 'WipePathCost', 'WipePathCostConfig', 'wipe_scores', 'WipeSession']
 
 FREE = 'free'           # eq. 1 as it is: no force loop (moving to the hover pose)
 APPROACH = 'approach'   # normal velocity loop lowering the tool until touch
@@ -446,6 +446,9 @@ class BaseServo:
 
 PHASES = ('hover', 'descend', 'settle', 'stroke', 'done')
 HOVER, DESCEND, SETTLE, STROKE, DONE = range(5)
+CONTACT_FORCE = 1.0      # N: normal force that counts as contact in the scores
+SUCCESS = {'force_rms_error_n': 2.0, 'contact_fraction': 0.95, 'path_rms_error_m': 0.01}
+END_TOLERANCE = 0.01     # m: tool centre to path end for 'completed'
 
 
 def rot_z_down(x_hint):
@@ -609,7 +612,9 @@ class WipeSession:
 
     def state(self):
         """The phase machine's state (what a follower needs), a plain dict."""
-        return {'phase': int(self.phase), 't_phase': self.t_phase, 't0': self.t0,
+        return {'task': self.task.name, 'phase': int(self.phase),
+                'phase_name': PHASES[self.phase], 't_phase': self.t_phase, 't0': self.t0,
+                'pos0': self.pos0.tolist(), 'base0': self.base0.tolist(),
                 'surface_z': self.surface_z, 'finished': bool(self.finished),
                 'events': dict(self.events)}
 
@@ -620,6 +625,15 @@ class WipeSession:
         """
         self.phase = int(state['phase'])
         self.t_phase = float(state['t_phase'])
+        if 't0' in state and 'pos0' in state:
+            # The owner's start, so the hover target and the carriage schedule agree.
+            self.t0 = float(state['t0'])
+            self.pos0 = np.asarray(state['pos0'], dtype=float)
+            self.travel = float(np.linalg.norm(self.hover - self.pos0))
+            if self.mobile and state.get('base0') is not None:
+                self.base0 = np.asarray(state['base0'], dtype=float)
+                self.base_yaw = float(self.base0[2])
+                self.offset = self.start_xy - self.base0[:2]
         self.surface_z = state.get('surface_z')
         self.finished = bool(state.get('finished', False))
         self.events.update(state.get('events') or {})
@@ -767,3 +781,94 @@ class WipeSession:
                          rotation=to_arm @ np.asarray(rotation, float),
                          rotation_des=to_arm @ self.rotation)
         return tau, mode, f_cmd
+
+
+def wipe_scores(task, t, f, tcp_xy, t_end, finished):
+    """The DESIGN §7 scores from a force and tool-centre series (lock step and ROS).
+
+    :param task: :class:`~hmppi_ros.core.task.WipeTask`
+    :param t: ``(N,)`` s
+    :param f: ``(N,)`` true (or measured) normal force, N
+    :param tcp_xy: ``(N, 2)`` tool centre on the table plane, m
+    :param t_end: time the reference reached the path end (None: it did not)
+    :param finished: the task ended (tool centre at the end)
+    :returns: dict with ``force_rms_error_n``, ``contact_fraction``, ``path_rms_error_m``,
+        ``completed``, ``success``, ``force_mean_n``, ``touch_time_s``, ...
+    """
+    t = np.asarray(t, float)
+    f = np.asarray(f, float)
+    tcp_xy = np.asarray(tcp_xy, float)
+    geom = task.geometry
+    touched = np.nonzero(f >= CONTACT_FORCE)[0]
+    i_touch = int(touched[0]) if len(touched) else None
+    reached_end = t_end is not None
+    if t_end is None:
+        t_end = float(t[-1]) if len(t) else 0.0
+    if i_touch is None:
+        return {'force_rms_error_n': None, 'contact_fraction': 0.0, 'path_rms_error_m': None,
+                'completed': False, 'success': False, 'touch_time_s': None}
+    span = (t >= t[i_touch]) & (t <= t_end)
+    fs = f[span]
+    _, cross = geom.project(tcp_xy[span])
+    final_err = float(np.linalg.norm(tcp_xy[-1] - geom.points[-1]))
+    err = fs - task.force
+    out = {
+        'touch_time_s': float(t[i_touch]),
+        'force_rms_error_n': float(np.sqrt(np.mean(err * err))),
+        'force_mean_n': float(np.mean(fs)),
+        'force_std_n': float(np.std(fs)),
+        'force_max_n': float(np.max(fs)),
+        'contact_fraction': float(np.mean(fs >= CONTACT_FORCE)),
+        'path_rms_error_m': float(np.sqrt(np.mean(cross * cross))),
+        'path_max_error_m': float(np.max(cross)),
+        'final_error_m': final_err,
+    }
+    out['completed'] = bool(reached_end and finished and final_err <= END_TOLERANCE)
+    out['success'] = bool(out['completed']
+                          and out['force_rms_error_n'] <= SUCCESS['force_rms_error_n']
+                          and out['contact_fraction'] >= SUCCESS['contact_fraction']
+                          and out['path_rms_error_m'] <= SUCCESS['path_rms_error_m'])
+    return out
+
+
+def external_force(force_ft, rotation_ft, tool_mass, gravity=9.81):
+    """External force on the tool, world frame, from a wrist sensor reading.
+
+    ``f_ext = R f_sensor - m_tool g``: the sensor carries the tool's weight plus what pushes on
+    it (a calibrated tool load removed, as a real F/T driver does).
+
+    :param force_ft: ``(3,)`` sensor force in the ``ft_link`` frame (the load on the sensor), N
+    :param rotation_ft: ``(3, 3)`` ``ft_link`` orientation in the world
+    :param tool_mass: kg
+    :param gravity: m/s^2
+    :returns: ``(3,)`` N
+    """
+    return (np.asarray(rotation_ft, dtype=float) @ np.asarray(force_ft, dtype=float)
+            - np.array([0.0, 0.0, -float(gravity) * float(tool_mass)]))
+
+
+class ScoreLog:
+    """Collects a running task's force and tool-centre samples and scores them at the end
+    (:func:`wipe_scores`); used where only the wrist sensor is known (the live stack).
+
+    :param task: :class:`~hmppi_ros.core.task.WipeTask`
+    """
+
+    def __init__(self, task):
+        self.task = task
+        self.t, self.f, self.xy = [], [], []
+
+    def add(self, t, force, tcp):
+        """Record one sample: time s, normal force N, tool centre ``(3,)`` or ``(2,)``."""
+        self.t.append(float(t))
+        self.f.append(float(force))
+        self.xy.append([float(tcp[0]), float(tcp[1])])
+
+    def result(self, session):
+        """The scores so far for a :class:`WipeSession` (its stroke end and finish)."""
+        if not self.t:
+            return wipe_scores(self.task, [], [], np.zeros((0, 2)), None, False)
+        out = wipe_scores(self.task, self.t, self.f, np.asarray(self.xy),
+                          session.events.get('stroke_end'), session.finished)
+        out['samples'] = len(self.t)
+        return out

@@ -16,7 +16,9 @@ Scores (:func:`score`; DESIGN §7): ``force_rms_error_n`` (true contact normal f
 task's force, from the first touch to the reference reaching the path end),
 ``contact_fraction`` (share of that span with at least :data:`CONTACT_FORCE`),
 ``path_rms_error_m`` (the tool centre's cross-track distance to the path on the table plane,
-same span), ``completed``, ``success``; plus the mean force, the along-track lag, push
+same span), ``completed``, ``success`` (:func:`~hmppi_ros.core.force.wipe_scores`, which the
+controller node uses on the live stack too); plus the same force figures on the wrist
+sensor's filtered reading (``*_sensed_n``, what the live stack can measure), the mean force, the along-track lag, push
 recoveries and collisions. The true force comes from PyBullet's contact points; the controller
 only ever sees the wrist sensor.
 
@@ -35,20 +37,18 @@ import time
 
 import numpy as np
 
-from ..core.force import APPROACH, CONTACT, FREE, HybridForceLaw, STROKE, WipeSession
+from ..core.force import (APPROACH, CONTACT, CONTACT_FORCE, FREE, HybridForceLaw, STROKE,
+                          wipe_scores, WipeSession)
 from ..core.rotations import quat_to_matrix
 from ..core.task import load_tasks, task_path, TaskFileError, TaskPush
 from .lockstep import load_configs, MODES, tick_divisor
 from .report import fmt, git_commit, machine_info, md_table, write_results
 
 MODE_CODE = {FREE: 0, APPROACH: 1, CONTACT: 2}
-CONTACT_FORCE = 1.0      # N: true normal force that counts as contact in the scores
 FORCE_BAND = 2.0         # N: "back within 2 N of the set point" after a push
 RECOVERY_HOLD = 0.25     # s the force must stay in the band to count as recovered
 RECOVERY_SMOOTHING = 0.01  # s, moving mean of the true force for the recovery check (the
                            # contact-point changes of a sliding finger spike for 1-3 ms)
-SUCCESS = {'force_rms_error_n': 2.0, 'contact_fraction': 0.95, 'path_rms_error_m': 0.01}
-END_TOLERANCE = 0.01     # m: tool centre to path end for 'completed'
 
 
 @dataclass
@@ -354,11 +354,6 @@ class WipeRunner:
 # ------------------------------------------------------------------------------------------
 # Scores.
 
-def _first(mask):
-    idx = np.nonzero(mask)[0]
-    return int(idx[0]) if len(idx) else None
-
-
 def force_recovery(t, f, f_d, t_from, band=FORCE_BAND, hold=RECOVERY_HOLD,
                    smoothing=RECOVERY_SMOOTHING):
     """Time from ``t_from`` until the force enters ``f_d +- band`` and stays for ``hold``.
@@ -388,53 +383,6 @@ def force_recovery(t, f, f_d, t_from, band=FORCE_BAND, hold=RECOVERY_HOLD,
     return None
 
 
-def wipe_scores(task, t, f, tcp_xy, t_end, finished):
-    """The DESIGN §7 scores from a force and tool-centre series (lock step and ROS).
-
-    :param task: :class:`~hmppi_ros.core.task.WipeTask`
-    :param t: ``(N,)`` s
-    :param f: ``(N,)`` true (or measured) normal force, N
-    :param tcp_xy: ``(N, 2)`` tool centre on the table plane, m
-    :param t_end: time the reference reached the path end (None: it did not)
-    :param finished: the task ended (tool centre at the end)
-    :returns: dict with ``force_rms_error_n``, ``contact_fraction``, ``path_rms_error_m``,
-        ``completed``, ``success``, ``force_mean_n``, ``touch_time_s``, ...
-    """
-    t = np.asarray(t, float)
-    f = np.asarray(f, float)
-    tcp_xy = np.asarray(tcp_xy, float)
-    geom = task.geometry
-    i_touch = _first(f >= CONTACT_FORCE)
-    reached_end = t_end is not None
-    if t_end is None:
-        t_end = float(t[-1]) if len(t) else 0.0
-    if i_touch is None:
-        return {'force_rms_error_n': None, 'contact_fraction': 0.0, 'path_rms_error_m': None,
-                'completed': False, 'success': False, 'touch_time_s': None}
-    span = (t >= t[i_touch]) & (t <= t_end)
-    fs = f[span]
-    _, cross = geom.project(tcp_xy[span])
-    final_err = float(np.linalg.norm(tcp_xy[-1] - geom.points[-1]))
-    err = fs - task.force
-    out = {
-        'touch_time_s': float(t[i_touch]),
-        'force_rms_error_n': float(np.sqrt(np.mean(err * err))),
-        'force_mean_n': float(np.mean(fs)),
-        'force_std_n': float(np.std(fs)),
-        'force_max_n': float(np.max(fs)),
-        'contact_fraction': float(np.mean(fs >= CONTACT_FORCE)),
-        'path_rms_error_m': float(np.sqrt(np.mean(cross * cross))),
-        'path_max_error_m': float(np.max(cross)),
-        'final_error_m': final_err,
-    }
-    out['completed'] = bool(reached_end and finished and final_err <= END_TOLERANCE)
-    out['success'] = bool(out['completed']
-                          and out['force_rms_error_n'] <= SUCCESS['force_rms_error_n']
-                          and out['contact_fraction'] >= SUCCESS['contact_fraction']
-                          and out['path_rms_error_m'] <= SUCCESS['path_rms_error_m'])
-    return out
-
-
 def score(rec):
     """Compute the trial's results entry (DESIGN §7 fields and ours).
 
@@ -450,6 +398,11 @@ def score(rec):
            'force_set_n': task.force, 'speed_mps': task.speed}
     out.update(wipe_scores(task, t, f, s['tcp'][:, :2], rec.events['stroke_end'],
                            bool(rec.events.get('finished', True))))
+    sensed = wipe_scores(task, t, s['f_sensed'], s['tcp'][:, :2], rec.events['stroke_end'],
+                         bool(rec.events.get('finished', True)))
+    out['force_rms_error_sensed_n'] = sensed['force_rms_error_n']
+    out['force_mean_sensed_n'] = sensed.get('force_mean_n')
+    out['contact_fraction_sensed'] = sensed['contact_fraction']
     out['collisions'] = int(np.sum(s['bad_contacts'] > 0))
     out['sim_time_s'] = float(t[-1] + rec.dt) if len(t) else 0.0
     if out['touch_time_s'] is None:
