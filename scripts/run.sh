@@ -5,6 +5,7 @@
 #                       [--goal X Y Z]
 #                       [--keep] [--timeout S] [--only sim,planner,controller] [--params FILE]
 #                       [--set NODE:NAME:=VALUE]... [--view] [--view-port N]
+#                       [--task FILE]
 #
 # --single-level: STORM alone sends torques at its own rate (mode single_level, the report's
 # baseline), no controller; with --at-1khz (mode single_level_1khz) it publishes its
@@ -18,6 +19,9 @@
 # Logs: log/run_<time>/{sim,planner,controller}.log (log/latest points at the newest run;
 # HMPPI_LOG_DIR replaces log/).
 # Join from another shell: the scripts/*.sh wrappers pick up log/latest/ros_env by themselves.
+# --task FILE runs a wipe task (DESIGN §7 task file or a built-in name, tasks/) on the stack
+# with `hmppi task FILE --wait`: exits 0 when the task completes within tolerance, 1 when it
+# ends out of tolerance, 2 on timeout (--timeout S: wall seconds, default the task's + 60).
 # --view also starts `hmppi view` (a 3-D view in the browser, http://127.0.0.1:8080 or
 # --view-port N; its URL is printed) and keeps the stack running until Ctrl-C, as --keep.
 set -eo pipefail
@@ -37,6 +41,7 @@ params=""
 sets=()
 view=0
 view_port=8080
+task=""
 while [ $# -gt 0 ]; do
   case "$1" in
     fixed|mobile|iiwa) robot="$1" ;;
@@ -56,6 +61,8 @@ while [ $# -gt 0 ]; do
     --set) [ $# -ge 2 ] || { echo "[run] --set needs NODE:NAME:=VALUE" >&2; exit 64; }
       sets+=("$2"); shift ;;
     --view) view=1; keep=1 ;;
+    --task) [ $# -ge 2 ] || { echo "[run] --task needs FILE" >&2; exit 64; }
+      task="$2"; shift ;;
     --view-port) [ $# -ge 2 ] || { echo "[run] --view-port needs N" >&2; exit 64; }
       [[ "$2" =~ ^[0-9]+$ ]] || { echo "[run] --view-port: not a port: $2" >&2; exit 64; }
       view_port="$2"; view=1; keep=1; shift ;;
@@ -77,6 +84,7 @@ if [ -z "$params" ]; then
   [ -f "$root/config/${robot}_base.yaml" ] && params="$root/config/${robot}_base.yaml"
 fi
 [ -f "$params" ] || { echo "[run] no such params file: $params" >&2; exit 64; }
+user_timeout="$timeout"
 if [ -z "$timeout" ]; then
   # A mobile base drives first: give it longer (the robot description says whether it has one).
   mobile="$(python -c 'import sys
@@ -211,7 +219,11 @@ if [ "$view" = 1 ]; then
     echo "[run] view did not start; see ${logdir#"$root"/}/view.log" >&2
   fi
 fi
-if [ "$keep" = 1 ]; then
+if [ -n "$task" ]; then
+  task_args=(--wait --subscribers 3 --timeout 120)
+  [ -n "$user_timeout" ] && task_args+=(--wait-timeout "$user_timeout")
+  hmppi task "$task" "${task_args[@]}" "${status_args[@]}" &
+elif [ "$keep" = 1 ]; then
   hmppi status "${status_args[@]}" &
 else
   hmppi status --wait-goal --timeout "$timeout" "${status_args[@]}" &
@@ -223,8 +235,11 @@ rc=$?
 status_pid=""
 
 case $rc in
-  0) [ "$keep" = 1 ] || echo "[run] done: goal reached" ;;
-  2) echo "[run] failed: goal not reached within $timeout s (logs in ${logdir#"$root"/})" >&2 ;;
+  0) [ -n "$task" ] && echo "[run] done: task completed within tolerance" ||
+     { [ "$keep" = 1 ] || echo "[run] done: goal reached"; } ;;
+  1) [ -n "$task" ] && echo "[run] failed: task out of tolerance (logs in ${logdir#"$root"/})" >&2 ;;
+  2) echo "[run] failed: $([ -n "$task" ] && echo "task not finished" || echo "goal not" \
+       "reached") within the timeout (logs in ${logdir#"$root"/})" >&2 ;;
   3)
     for i in "${!pids[@]}"; do
       if ! alive "${pids[$i]}"; then

@@ -49,9 +49,10 @@ import torch
 from .config import ForceControlConfig, WipeConfig, WipePathCostConfig
 from .costs import CostTerm, register_cost
 
-__all__ = ['APPROACH', 'BaseServo', 'CONTACT', 'external_force', 'ForceControlConfig',
-           'ForceRegulator', 'FREE', 'HybridForceLaw', 'LowPass', 'MODES', 'ScoreLog',
-           'WipeConfig', 'WipePathCost', 'WipePathCostConfig', 'wipe_scores', 'WipeSession']
+__all__ = ['APPROACH', 'apply_task_settings', 'BaseServo', 'CONTACT', 'external_force',
+           'ForceControlConfig', 'ForceRegulator', 'FREE', 'HybridForceLaw', 'LowPass', 'MODES',
+           'ScoreLog', 'WipeConfig', 'WipeController', 'WipePathCost', 'WipePathCostConfig',
+           'wipe_scores', 'WipeSession']
 
 FREE = 'free'           # eq. 1 as it is: no force loop (moving to the hover pose)
 APPROACH = 'approach'   # normal velocity loop lowering the tool until touch
@@ -872,3 +873,122 @@ class ScoreLog:
                           session.events.get('stroke_end'), session.finished)
         out['samples'] = len(self.t)
         return out
+
+
+class WipeController:
+    """The controller's side of a running task where only the wrist sensor is known (the live
+    stack): the owning :class:`WipeSession`, the hybrid law, the sensor filter and the scores.
+
+    ROS-free; ``hmppi_controller`` (or a single-level planner) feeds it ``ft_sensor``
+    readings and calls :meth:`step` every command period instead of plain eq. 1.
+
+    :param task: :class:`~hmppi_ros.core.task.WipeTask`
+    :param cfg: the node's config (``wipe`` and ``force`` sections, ``gravity``)
+    :param law: :class:`HybridForceLaw` for the node's period
+    :param mobile: the robot has a base
+    :param base_max_velocity: ``(3,)`` base limits (mobile)
+    """
+
+    def __init__(self, task, cfg, law, mobile=False, base_max_velocity=(0.0, 0.0, 0.0)):
+        self.task = task
+        self.cfg = cfg
+        self.law = law
+        self.session = WipeSession(task, cfg.wipe, cfg.force, tool_length=cfg.wipe.tool_length,
+                                   mobile=mobile, base_max_velocity=base_max_velocity)
+        self.scores = ScoreLog(task)
+        self.f_sensed = 0.0
+        self.ft_time = None
+        self.readings = 0
+
+    @property
+    def started(self):
+        """True once :meth:`step` has started the session."""
+        return self.session.started
+
+    @property
+    def finished(self):
+        """True once the session has ended."""
+        return self.session.started and self.session.finished
+
+    def on_wrench(self, t, force_ft, rotation_ft):
+        """Filter one wrist reading (every ``ft_sensor`` message).
+
+        :param t: its stamp, s
+        :param force_ft: ``(3,)`` the sensor's force (load on the sensor, ``ft_link`` frame), N
+        :param rotation_ft: ``(3, 3)`` the ``ft_link`` orientation in the world
+        :returns: the filtered normal force, N
+        """
+        dt = 1e-3 if self.ft_time is None else max(float(t) - self.ft_time, 1e-4)
+        self.ft_time = float(t)
+        f = external_force(force_ft, rotation_ft, self.cfg.wipe.tool_mass, self.cfg.gravity)
+        self.f_sensed = self.session.sense(f, dt)
+        self.readings += 1
+        return self.f_sensed
+
+    def step(self, t, state, position, rotation, command, period):
+        """One command period: phases, force loop, hybrid torque, base twist, scores.
+
+        :param t: time, s
+        :param state: :class:`~hmppi_ros.core.types.RobotState` (``q``, ``qd``, ``base``)
+        :param position: ``(3,)`` hand position, world
+        :param rotation: ``(3, 3)`` hand rotation, world
+        :param command: the controller's command (``q_des``, ``qd_des``, ``qdd``)
+        :param period: command period, s
+        :returns: ``(tau (n,), twist (3,) or None)``
+        """
+        ses = self.session
+        pos = np.asarray(position, dtype=float)
+        rot = np.asarray(rotation, dtype=float)
+        base = np.asarray(state.base, dtype=float) if ses.mobile else None
+        if not ses.started:
+            ses.start(t, pos, rot, base)
+        tcp = pos + ses.tool_length * rot[:, 2]
+        ses.update(t, pos, tcp, period)
+        tau, _, _ = ses.torque(self.law, t, state.q, state.qd, command, rot, tcp,
+                               self.f_sensed, period,
+                               base_yaw=float(base[2]) if ses.mobile else 0.0)
+        twist = ses.base_twist(t, base, period) if ses.mobile else None
+        self.scores.add(t, self.f_sensed, tcp)
+        return tau, twist
+
+    def status(self):
+        """The state message: the phase machine (:meth:`WipeSession.state`), the sensed
+        force, and once finished the scores on the wrist sensor (``result``)."""
+        out = self.session.state() if self.session.started else {'task': self.task.name,
+                                                                  'phase': -1}
+        out['force_sensed_n'] = float(self.f_sensed)
+        out['ft_readings'] = int(self.readings)
+        if self.finished:
+            out['result'] = self.scores.result(self.session)
+        return out
+
+
+def apply_task_settings(planner_cfg, ctrl_cfg, overrides=None):
+    """Switch a planner and a controller config to their ``wipe`` settings (in place).
+
+    :param planner_cfg: :class:`~hmppi_ros.core.config.PlannerConfig` or None
+    :param ctrl_cfg: :class:`~hmppi_ros.core.config.ControllerConfig` or None
+    :param overrides: ``{node: {param: value}}``: parameters given there are kept
+    """
+    from .description import load_robot
+    overrides = overrides or {}
+    po = overrides.get('hmppi_planner', {})
+    co = overrides.get('hmppi_controller', {})
+    if planner_cfg is not None:
+        w = planner_cfg.wipe
+        mobile = load_robot(planner_cfg.robot).mobile
+        if 'costs' not in po:
+            planner_cfg.costs = list(w.costs)
+        planner_cfg.base_park_radius = 0.0      # the base travels with the stroke
+        if mobile and 'base_noise_std' not in po:
+            planner_cfg.base_noise_std = ([0.0, 0.0, 0.0] if w.base_mode == 'carriage'
+                                          else list(w.planner_base_noise))
+    if ctrl_cfg is not None:
+        w = ctrl_cfg.wipe
+        if 'desired_blend' not in co:
+            ctrl_cfg.desired_blend = float(w.desired_blend)
+        if load_robot(ctrl_cfg.robot).mobile and w.base_mode == 'carriage' \
+                and 'base_noise_std' not in co:
+            # The base is driven by the schedule; base noise in the controller's samples would
+            # only blur the selection of the arm's samples.
+            ctrl_cfg.base_noise_std = [0.0, 0.0, 0.0]

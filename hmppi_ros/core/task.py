@@ -298,6 +298,33 @@ def load_tasks(path, robots=None):
     return tasks
 
 
+def task_from_text(text, robot=None, where='wipe_task'):
+    """Parse one task sent as text (the ``wipe_task`` topic: a task mapping or a one-task list
+    in YAML).
+
+    :param text: YAML text
+    :param robot: the robot the receiver runs (None: any)
+    :param where: location for error messages
+    :returns: :class:`WipeTask`
+    :raises TaskFileError: bad YAML, not exactly one task, an invalid task, another robot
+    """
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise TaskFileError(f'{where}: not valid YAML ({e})') from None
+    if isinstance(data, list):
+        if len(data) != 1:
+            raise TaskFileError(f'{where}: one task per message, got {len(data)}')
+        data = data[0]
+    if not isinstance(data, dict):
+        raise TaskFileError(f'{where}: a task is a mapping (DESIGN §7)')
+    task = parse_task(data, where)
+    if robot is not None and task.robot != robot:
+        raise TaskFileError(f'{where}: task {task.name!r} is for robot {task.robot!r}, this '
+                            f'stack runs {robot!r}')
+    return task
+
+
 def tasks_dir():
     """The shipped task files' folder (``tasks/`` beside ``config/``)."""
     return Path(__file__).resolve().parents[2] / 'tasks'

@@ -18,8 +18,8 @@ task's force, from the first touch to the reference reaching the path end),
 ``path_rms_error_m`` (the tool centre's cross-track distance to the path on the table plane,
 same span), ``completed``, ``success`` (:func:`~hmppi_ros.core.force.wipe_scores`, which the
 controller node uses on the live stack too); plus the same force figures on the wrist
-sensor's filtered reading (``*_sensed_n``, what the live stack can measure), the mean force, the along-track lag, push
-recoveries and collisions. The true force comes from PyBullet's contact points; the controller
+sensor's filtered reading (``*_sensed_n``, what the live stack can measure), the mean force,
+the along-track lag, push recoveries and collisions. The true force comes from PyBullet's contact points; the controller
 only ever sees the wrist sensor.
 
 Run: ``hmppi experiment wipe --task tasks/stroke_30cm.yaml --out DIR [--config fixed|mobile]
@@ -37,8 +37,8 @@ import time
 
 import numpy as np
 
-from ..core.force import (APPROACH, CONTACT, CONTACT_FORCE, FREE, HybridForceLaw, STROKE,
-                          wipe_scores, WipeSession)
+from ..core.force import (APPROACH, apply_task_settings, CONTACT, CONTACT_FORCE, FREE,
+                          HybridForceLaw, STROKE, wipe_scores, WipeSession)
 from ..core.rotations import quat_to_matrix
 from ..core.task import load_tasks, task_path, TaskFileError, TaskPush
 from .lockstep import load_configs, MODES, tick_divisor
@@ -102,37 +102,6 @@ def prepare_configs(task, config=None, mode='hierarchical', overrides=None):
     planner_cfg.mode = mode
     sim_cfg.gui = False
     return sim_cfg, planner_cfg, ctrl_cfg
-
-
-def apply_task_settings(planner_cfg, ctrl_cfg, overrides=None):
-    """Switch a planner and a controller config to their ``wipe`` settings (in place).
-
-    :param planner_cfg: :class:`~hmppi_ros.core.config.PlannerConfig` or None
-    :param ctrl_cfg: :class:`~hmppi_ros.core.config.ControllerConfig` or None
-    :param overrides: ``{node: {param: value}}``: parameters given there are kept
-    """
-    from ..core.description import load_robot
-    overrides = overrides or {}
-    po = overrides.get('hmppi_planner', {})
-    co = overrides.get('hmppi_controller', {})
-    if planner_cfg is not None:
-        w = planner_cfg.wipe
-        mobile = load_robot(planner_cfg.robot).mobile
-        if 'costs' not in po:
-            planner_cfg.costs = list(w.costs)
-        planner_cfg.base_park_radius = 0.0      # the base travels with the stroke
-        if mobile and 'base_noise_std' not in po:
-            planner_cfg.base_noise_std = ([0.0, 0.0, 0.0] if w.base_mode == 'carriage'
-                                          else list(w.planner_base_noise))
-    if ctrl_cfg is not None:
-        w = ctrl_cfg.wipe
-        if 'desired_blend' not in co:
-            ctrl_cfg.desired_blend = float(w.desired_blend)
-        if load_robot(ctrl_cfg.robot).mobile and w.base_mode == 'carriage' \
-                and 'base_noise_std' not in co:
-            # The base is driven by the schedule; base noise in the controller's samples would
-            # only blur the selection of the arm's samples.
-            ctrl_cfg.base_noise_std = [0.0, 0.0, 0.0]
 
 
 class WipeRunner:

@@ -18,17 +18,28 @@ Messages older than the last accepted one (header stamp) are ignored: ``joint_st
 ``odom`` and ``reference_trajectory``. When the clock jumps back (a restarted simulator) the
 controller forgets its reference, stamps and warm start and holds the current pose until the
 planner's next reference; a restarted controller does the same until its first reference.
+
+Force tasks (issue 12, docs/force.md): a task on ``wipe_task`` (std_msgs/String, YAML,
+transient local) starts a :class:`~hmppi_ros.core.force.WipeController` on the next cycle: eq. 1
+becomes the hybrid force law (``force`` gains) fed by ``ft_sensor`` and ``ee_pose``, the
+controller's ``desired_blend`` is ``wipe.desired_blend``, and on the mobile base the base twist
+follows the task's schedule. The task's phase machine lives here; its state, and at the end the
+scores on the wrist sensor, go out on ``~/wipe_state`` (std_msgs/String, JSON, transient
+local), which the planner follows and ``hmppi task --wait`` reads. An empty ``wipe_task``
+cancels the task.
 """
 
 import time
 
+import json
+
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
@@ -37,6 +48,9 @@ from . import validation
 from . import viz
 from ..core.config import ControllerConfig
 from ..core.description import load_robot
+from ..core.force import HybridForceLaw, WipeController
+from ..core.rotations import quat_to_matrix
+from ..core.task import task_from_text, TaskFileError
 from ..core.types import Reference
 from .ros_params import declare_config, default_sim_time
 
@@ -115,6 +129,15 @@ class ControllerNode(bn.OrderedInputs, Node):
         # Depth 1: only the newest plan matters; reliable, as the planner publishes.
         self.create_subscription(JointTrajectory, 'reference_trajectory', self.on_reference,
                                  bn.QOS_STREAM)
+        # Force tasks (docs/force.md): the task, the wrist sensor, the hand pose.
+        self.wipe = None
+        self.wipe_phase = None
+        self.ee = None
+        self.blend = cfg.desired_blend
+        self.pub_wipe = self.create_publisher(String, '~/wipe_state', viz.QOS_LATCHED)
+        self.create_subscription(String, 'wipe_task', self.on_task, viz.QOS_LATCHED)
+        self.create_subscription(WrenchStamped, 'ft_sensor', self.on_ft, bn.QOS_SENSOR)
+        self.create_subscription(PoseStamped, 'ee_pose', self.on_ee_pose, bn.QOS_SENSOR)
         self.create_timer(self.period, self.control)  # node clock: sim time
         self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
         self.win = bn.Window()
@@ -164,6 +187,64 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.ref = ref
         self.ref_stamp = msgs.to_sec(msg.header.stamp)
         self.holding = False
+
+    def on_task(self, msg):
+        """Start (or with an empty message cancel) a force task from ``wipe_task``."""
+        if not msg.data.strip():
+            if self.wipe is not None:
+                self.get_logger().info('wipe_task cleared: back to plain eq. 1')
+                self._end_task()
+            return
+        try:
+            task = task_from_text(msg.data, self.cfg.robot)
+            law = HybridForceLaw(self.torque.model, self.kp, self.kd, self.robot.tau_max,
+                                 self.cfg.force, period=self.period)
+            wipe = WipeController(task, self.cfg, law, self.mobile,
+                                  self.robot.base.max_velocity if self.mobile else (0.0,) * 3)
+        except (TaskFileError, ValueError) as exc:
+            self.get_logger().error(f'rejected wipe_task: {exc}')
+            return
+        self.wipe = wipe
+        self.wipe_phase = None
+        self.ctrl.cfg.desired_blend = self.cfg.wipe.desired_blend
+        self.get_logger().info(f'wipe_task {task.name!r}: {task.force:g} N at {task.speed:g} '
+                               'm/s; hybrid force law from the next cycle')
+
+    def _end_task(self):
+        """Leave the task: plain eq. 1 and the reaching desired_blend again."""
+        self.wipe = None
+        self.ctrl.cfg.desired_blend = self.blend
+
+    def on_ft(self, msg):
+        """Filter a wrist reading for the running task (needs the hand orientation)."""
+        if self.wipe is None or self.ee is None:
+            return
+        f = msg.wrench.force
+        self.wipe.on_wrench(msgs.to_sec(msg.header.stamp), (f.x, f.y, f.z), self.ee[1])
+
+    def on_ee_pose(self, msg):
+        """Keep the newest hand pose (position, rotation matrix) for a running task."""
+        if self.wipe is None:
+            return
+        pos, quat = msgs.pose_arrays(msg)
+        if np.all(np.isfinite(pos)) and np.all(np.isfinite(quat)) and np.any(quat):
+            self.ee = (pos, quat_to_matrix(quat))
+
+    def _wipe_torque(self, now, state, cmd):
+        """The running task's torque and twist; publishes ``~/wipe_state`` on phase changes."""
+        tau, twist = self.wipe.step(now, state, self.ee[0], self.ee[1], cmd, self.period)
+        ses = self.wipe.session
+        if ses.phase != self.wipe_phase or ses.finished:
+            self.wipe_phase = ses.phase
+            status = self.wipe.status()
+            self.pub_wipe.publish(String(data=json.dumps(status)))
+            self.get_logger().info(f'wipe {self.wipe.task.name}: {status.get("phase_name")} at '
+                                   f't = {now:.3f} s')
+            if ses.finished:
+                r = status.get('result', {})
+                self.get_logger().info(f'wipe {self.wipe.task.name} finished: {json.dumps(r)}')
+                self._end_task()
+        return tau, twist
 
     def on_clock_back(self, seconds):
         """The clock jumped back (a restarted sim): drop everything keyed by the old time.
@@ -244,7 +325,11 @@ class ControllerNode(bn.OrderedInputs, Node):
         except ValueError as exc:
             self.get_logger().error(f'control cycle skipped: {exc}', throttle_duration_sec=1.0)
             return
-        tau = self.torque.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
+        wipe_twist = None
+        if self.wipe is not None and self.ee is not None and not self.holding:
+            tau, wipe_twist = self._wipe_torque(now, state, cmd)
+        else:
+            tau = self.torque.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
         if not np.all(np.isfinite(tau)):
             # The sim would drop it anyway; not sending it keeps its watchdog honest.
             self.bad_torques += 1
@@ -253,7 +338,8 @@ class ControllerNode(bn.OrderedInputs, Node):
             return
         self.pub_cmd.publish(msgs.float64_array(tau, msg=self.msg_cmd))
         if self.mobile:
-            twist = np.zeros(3) if self.holding else cmd.base_twist
+            twist = np.zeros(3) if self.holding else (
+                cmd.base_twist if wipe_twist is None else wipe_twist)
             self.pub_twist.publish(msgs.twist(twist, msg=self.msg_twist))
         t1 = time.perf_counter()
         self.win.tick(1e3 * (t1 - t0))

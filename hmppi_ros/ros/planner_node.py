@@ -24,8 +24,16 @@ accepted message (header stamp) are ignored. A joint state older than :data:`STA
 is not planned from. When the clock jumps back (a restarted simulator) the warm start, the
 stamps and the goal timer are reset and planning resumes from the new state with the same
 goal; a restarted planner starts from the current state with its default (parameter) goal.
+
+Force tasks (issue 12, docs/force.md): while a task from ``wipe_task`` runs, plans come from a
+second planner built with the ``wipe.costs`` list (``wipe_path`` instead of ``pose``), whose
+per-step targets follow the task's phases as ``hmppi_controller/wipe_state`` reports them
+(:class:`~hmppi_ros.core.force.WipeSession`, follower); at the end the goal becomes a point
+above the path's end.
 """
 
+import copy
+import json
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -34,7 +42,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from . import base_node as bn
@@ -43,6 +51,9 @@ from . import validation
 from . import viz
 from ..core.config import PlannerConfig
 from ..core.description import load_robot
+from ..core import force as wipe_force
+from ..core.rotations import matrix_to_quat, quat_to_matrix
+from ..core.task import task_from_text, TaskFileError
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
@@ -174,6 +185,14 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.create_subscription(PoseStamped, 'ee_pose', self.on_ee_pose, bn.QOS_SENSOR)
         # Reliable: a goal is sent once and must not be lost (RViz's tool publishes reliable).
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, bn.QOS_RELIABLE)
+        # Force tasks: a second planner with the wipe cost list, a follower session.
+        self.wipe = None
+        self.wipe_planner = None
+        self.wipe_pending = None
+        self.ee_latest = None
+        self.create_subscription(String, 'wipe_task', self.on_task, viz.QOS_LATCHED)
+        self.create_subscription(String, 'hmppi_controller/wipe_state', self.on_wipe_state,
+                                 viz.QOS_LATCHED)
         self.create_timer(1.0 / cfg.rate, self.plan)  # node clock: sim time
         self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
         self.win = bn.Window()
@@ -205,6 +224,7 @@ class PlannerNode(bn.OrderedInputs, Node):
             return
         t = msgs.to_sec(msg.header.stamp)
         self.ee_time = t
+        self.ee_latest = (pos, quat)
         self.tracker.update(t, float(np.linalg.norm(pos - self.goal[0])),
                             msgs.quat_angle(quat, self.goal[1]))
 
@@ -317,8 +337,11 @@ class PlannerNode(bn.OrderedInputs, Node):
             if self.state_stale:
                 self.get_logger().info('joint_states fresh again: planning')
             self.state_stale = False
-            self.planner.set_state(state)
-            plan = self.planner.optimize()
+            planner = self._wipe_cycle(now) if self.wipe is not None else self.planner
+            planner.set_state(state)
+            plan = planner.optimize()
+            if planner is not self.planner and self.mobile:
+                plan.reference = self.wipe.base_reference(plan.reference, state.base, now)
         except (ValueError, RuntimeError) as exc:
             self.skipped += 1
             self.get_logger().error(f'planning cycle skipped: {exc}', throttle_duration_sec=1.0)
@@ -341,6 +364,69 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.last_plan = plan
         self.win.tick(1e3 * (time.perf_counter() - t0))
         self.viz.publish(plan)
+
+    def on_task(self, msg):
+        """A task from ``wipe_task``: plan its stroke (an empty message cancels it)."""
+        if not msg.data.strip():
+            self.wipe = None
+            return
+        try:
+            task = task_from_text(msg.data, self.cfg.robot)
+            if self.wipe_planner is None:
+                from ..core.storm import StormPlanner
+                cfg = copy.deepcopy(self.cfg)
+                wipe_force.apply_task_settings(cfg, None)
+                self.wipe_planner = StormPlanner(cfg)
+                self.wipe_term = next(t for t in self.wipe_planner.terms
+                                      if getattr(t, 'name', '') == 'wipe_path')
+            self.wipe_pending = None
+            self.wipe = wipe_force.WipeSession(
+                task, self.cfg.wipe, self.cfg.force, tool_length=self.cfg.wipe.tool_length,
+                mobile=self.mobile, owner=False)
+        except (TaskFileError, ValueError, StopIteration) as exc:
+            self.get_logger().error(f'rejected wipe_task: {exc}')
+            return
+        self.get_logger().info(f'wipe_task {task.name!r}: planning the stroke with '
+                               f'{self.wipe_planner.cfg.costs}')
+
+    def on_wipe_state(self, msg):
+        """Follow the controller's phase machine; at the end, hold above the path end."""
+        try:
+            state = json.loads(msg.data)
+        except ValueError:
+            return
+        ses = self.wipe
+        if ses is None or state.get('task') != ses.task.name or 't_phase' not in state:
+            return
+        if not ses.started:
+            self.wipe_pending = state   # applied once the session starts (next cycle)
+            return
+        ses.apply_state(state)
+        if ses.finished:
+            end = np.array([*ses.end_xy, ses.hover_z])
+            self.wipe = None
+            self.set_goal(end, matrix_to_quat(ses.rotation), 'the end of wipe_task')
+
+    def _wipe_cycle(self, now):
+        """Set the wipe planner's per-step targets for a plan at ``now``; returns the planner
+        to use (the normal one until the hand pose is known)."""
+        ses = self.wipe
+        if self.ee_latest is None:
+            return self.planner
+        pos, quat = self.ee_latest
+        rot = quat_to_matrix(quat)
+        if not ses.started:
+            state = msgs.robot_state(self.js, self.odom if self.mobile else None, self.joints)
+            ses.start(now, pos, rot, state.base if self.mobile else None)
+            self.wipe_term.set_rotation(ses.rotation)
+            self.wipe_planner.reset()
+            if self.wipe_pending is not None:
+                ses.apply_state(self.wipe_pending)
+                self.wipe_pending = None
+        tcp = pos + ses.tool_length * rot[:, 2]
+        pts, base_pts = ses.targets(now, pos, tcp, self.wipe_term.step_times)
+        self.wipe_term.set_targets(pts, base_pts, ses.base_yaw)
+        return self.wipe_planner
 
     def _goal_error(self, state):
         """Return the hand's error to the goal the user asked for (not the reachable target).

@@ -26,6 +26,12 @@ would, and holds the arm once that plan has ended for longer than the timeout.
 
 Every robot fact (joint names on ``joint_states``, torque limits, the default pushed link: the
 end effector) comes from the robot description that ``robot`` names.
+
+Force tasks (issue 12, docs/force.md): a task on ``wipe_task`` (std_msgs/String, YAML, transient
+local; ``hmppi task FILE``) puts its table into the world (replacing an earlier one; an empty
+string removes it), and while a table is present the wrist sensor is published on ``ft_sensor``
+(geometry_msgs/WrenchStamped, frame the description's ``ft_link``, every ``ft_sensor_every``
+physics steps: the load on the sensor, as a real wrist sensor reports it).
 """
 
 from collections import deque
@@ -38,7 +44,7 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -49,6 +55,7 @@ from . import viz
 from ..core.computed_torque import make_computed_torque
 from ..core.config import PlannerConfig, SimConfig
 from ..core.description import load_robot
+from ..core.task import task_from_text, TaskFileError
 from ..core.tracking import first_twist, TrajectoryTracker
 from .ros_params import declare_config
 
@@ -153,6 +160,12 @@ class SimNode(Node):
         self.create_subscription(WrenchStamped, '~/apply_wrench', self.on_wrench,
                                  bn.QOS_RELIABLE)
         self.create_service(Trigger, '~/push', self.on_push)
+        # Force tasks: the table comes with the task; ft_sensor while a table is present.
+        self.pub_ft = self.create_publisher(WrenchStamped, 'ft_sensor', bn.QOS_STREAM)
+        self.msg_ft = WrenchStamped()
+        self.msg_ft.header.frame_id = self.robot.ft_link
+        self.ft_every = int(self.cfg.ft_sensor_every)
+        self.create_subscription(String, 'wipe_task', self.on_task, viz.QOS_LATCHED)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
         self.viz = viz.SimViz(self, viz.world_urdf_text(self.world, self.cfg))
@@ -292,6 +305,14 @@ class SimNode(Node):
             if self.mobile:
                 self.pub_odom.publish(msgs.odometry(stamp, st.base, st.base_vel,
                                                     msg=self.msg_odom))
+        if self.world.has_table and self.steps % self.ft_every == 0:
+            force, torque = self.world.wrench()
+            m = self.msg_ft
+            m.header.stamp = stamp
+            f, tq = m.wrench.force, m.wrench.torque
+            f.x, f.y, f.z = float(force[0]), float(force[1]), float(force[2])
+            tq.x, tq.y, tq.z = float(torque[0]), float(torque[1]), float(torque[2])
+            self.pub_ft.publish(m)
         self.viz.step(self.steps, stamp)
 
     def spin(self, executor):
@@ -406,6 +427,24 @@ class SimNode(Node):
         what = 'cleared' if not (np.any(force) or np.any(torque)) else 'holding'
         self.get_logger().info(f'~/apply_wrench {what} on {link}: force {force.tolist()} N, '
                                f'torque {torque.tolist()} N*m')
+
+    def on_task(self, msg):
+        """Put a task's table into the world (``wipe_task``); an empty message removes it."""
+        if not msg.data.strip():
+            self.world.remove_task_tables()
+            self.get_logger().info('wipe_task cleared: table removed, ft_sensor stopped')
+            return
+        try:
+            task = task_from_text(msg.data, self.cfg.robot)
+        except TaskFileError as exc:
+            self.get_logger().error(f'rejected wipe_task: {exc}')
+            return
+        self.world.remove_task_tables()
+        self.world.add_task_table(task.table)
+        self.get_logger().info(
+            f'wipe_task {task.name!r}: table at {list(task.table.position)}, size '
+            f'{list(task.table.size)}, top at {task.table.height} m; ft_sensor on '
+            f'{self.robot.ft_link} every {self.ft_every} step(s)')
 
     def on_push(self, request, response):
         """Apply the ``push.*`` wrench for ``push.duration`` (Gazebo ApplyLinkWrench)."""

@@ -295,6 +295,97 @@ def cmd_goal(args):
         s.close()
 
 
+def cmd_task(args):
+    """Validate a task file and publish one task on ``wipe_task`` (docs/force.md).
+
+    The message is the task's YAML (std_msgs/String, reliable, transient local); the sim puts
+    the table in, the controller and the planner run it. With ``--wait`` it follows
+    ``hmppi_controller/wipe_state`` (a fresh run starts with its hover state) until the task
+    finishes, prints the scores on the wrist sensor and exits 0 when the trial succeeded.
+    """
+    import json
+    from std_msgs.msg import String
+    import yaml
+    from ..core.task import load_tasks, task_path, TaskFileError
+    from ..ros import viz
+    try:
+        tasks = load_tasks(task_path(args.file))
+    except TaskFileError as exc:
+        print(f'hmppi task: {exc}', file=sys.stderr)
+        return EXIT_FAIL
+    if args.name:
+        chosen = [t for t in tasks if t.name == args.name]
+        if not chosen:
+            print(f'hmppi task: no task {args.name!r} in {args.file}; it has '
+                  f'{", ".join(t.name for t in tasks)}', file=sys.stderr)
+            return EXIT_FAIL
+        task = chosen[0]
+    else:
+        task = tasks[0]
+        if len(tasks) > 1:
+            print(f'{args.file} has {len(tasks)} tasks: sending the first, {task.name!r} '
+                  '(--name picks another)')
+    states = []
+    s = Session()
+    try:
+        pub = s.node.create_publisher(String, args.topic, viz.QOS_LATCHED)
+        if args.wait:
+            s.node.create_subscription(String, args.state_topic,
+                                       lambda m: states.append(json.loads(m.data)),
+                                       viz.QOS_LATCHED)
+        if not s.wait(lambda: pub.get_subscription_count() >= args.subscribers, args.timeout):
+            print(f'fewer than {args.subscribers} subscribers on {args.topic} within '
+                  f'{args.timeout:g} s (is the stack running? {_domain_hint()})',
+                  file=sys.stderr)
+            return EXIT_TIMEOUT
+        pub.publish(String(data=yaml.safe_dump(task.to_dict(), sort_keys=False)))
+        from rclpy.duration import Duration
+        acked = pub.wait_for_all_acked(Duration(seconds=args.timeout))
+        print(f'task {task.name!r} sent on {args.topic}: {task.force:g} N at {task.speed:g} m/s,'
+              f' path {task.geometry.length:.3f} m' + ('' if acked else ' (not acknowledged)'))
+        if not args.wait:
+            return EXIT_OK if acked else EXIT_FAIL
+        # A stale state of an earlier run may arrive first: wait for this run's hover.
+        armed = []
+
+        def finished():
+            while states:
+                st = states.pop(0)
+                if st.get('task') != task.name:
+                    continue
+                if st.get('phase') == 0 and not st.get('finished'):
+                    armed.append(st)
+                    print(f'task {task.name!r} started at t = {st.get("t0", 0.0):.3f} s')
+                elif armed and st.get('phase_name'):
+                    print(f'  {st["phase_name"]} at t = {st.get("t_phase", 0.0):.3f} s')
+                if armed and st.get('finished'):
+                    armed.append(st)
+                    return True
+            dead = [p for p in args.pid if not _pid_alive(p)]
+            if dead:
+                armed.append({'dead': dead})
+                return True
+            return False
+        wait_s = args.wait_timeout or (task.timeout + 60.0)
+        if not s.wait(finished, wait_s):
+            print(f'task {task.name!r} did not finish within {wait_s:g} s', file=sys.stderr)
+            return EXIT_TIMEOUT
+        last = armed[-1]
+        if 'dead' in last:
+            print(f'process(es) {last["dead"]} exited during the task', file=sys.stderr)
+            return EXIT_CRASH
+        r = last.get('result', {})
+        print(json.dumps(r, indent=1))
+        ok = bool(r.get('success'))
+        print(f'task {task.name!r}: ' + ('success' if ok else 'not within tolerance') +
+              f' (force RMS {r.get("force_rms_error_n")} N, contact {r.get("contact_fraction")}'
+              f', path RMS {r.get("path_rms_error_m")} m, completed {r.get("completed")}; '
+              'wrist sensor)')
+        return EXIT_OK if ok else EXIT_FAIL
+    finally:
+        s.close()
+
+
 def cmd_push(args):
     """Set hmppi_sim's push.* parameters, then call its ~/push service."""
     from rclpy.parameter import Parameter
@@ -557,6 +648,23 @@ def build_parser():
     u.add_argument('--node', default='hmppi_sim', help='sim node name')
     u.add_argument('--timeout', type=float, default=10.0, help='wait for the sim, s')
     u.set_defaults(func=cmd_push)
+
+    k = sub.add_parser('task', help='start a wipe task (DESIGN §7 task file) on the running '
+                       'stack; --wait: until it ends, exit 0 on success')
+    k.add_argument('file', metavar='FILE', help='task file or built-in name (tasks/)')
+    k.add_argument('--name', help='which task of the file (default the first)')
+    k.add_argument('--wait', action='store_true', help='wait for the end, print the scores')
+    k.add_argument('--topic', default='wipe_task')
+    k.add_argument('--state-topic', default='hmppi_controller/wipe_state')
+    k.add_argument('--subscribers', type=int, default=1,
+                   help='wait for this many subscribers before sending (3: sim, planner and '
+                   'controller)')
+    k.add_argument('--timeout', type=float, default=10.0, help='wait for subscribers, s')
+    k.add_argument('--wait-timeout', type=float, default=0.0,
+                   help='with --wait: give up after S wall seconds (default task timeout + 60)')
+    k.add_argument('--pid', type=int, action='append', default=[],
+                   help='with --wait: exit 3 when this process has exited (repeatable)')
+    k.set_defaults(func=cmd_task)
 
     s = sub.add_parser('status', help='live one-line status from /diagnostics')
     s.add_argument('--wait-goal', action='store_true',
