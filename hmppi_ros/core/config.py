@@ -483,6 +483,25 @@ class PlannerConfig:
         complete(self, type(self).__name__)
 
 
+#: Impedance presets of the controller (``ControllerConfig.impedance``): how hard eq. 1 holds
+#: the hand on the reference. ``pd_bandwidth`` w (rad/s; w dt stays below ``gain_margin`` at the
+#: control rate, so every preset is stable there), the MPPI action bound ``max_acceleration``
+#: (rad/s^2: how hard the controller may pull back), ``desired_blend`` beta (how much of the
+#: measured state eq. 1's desired state takes each step: a large beta lets a push move the
+#: desired state along, i.e. gives way) and ``desired_max_error`` (rad, the cap on
+#: ``|q_des - q|``). Measured in lock-step on goals/postures_push40N.yaml (40 N x 0.2 s down
+#: at rest, three stretched postures): max deviation after the push 0.5-0.6 cm (stiff),
+#: 2.5-3.5 cm (medium, the first round's settings), 4.9-6.1 cm (compliant); docs/impedance.md.
+IMPEDANCE = {
+    'stiff': {'pd_bandwidth': 30.0, 'max_acceleration': 30.0, 'desired_blend': 0.05,
+              'desired_max_error': 0.15},
+    'medium': {'pd_bandwidth': 20.0, 'max_acceleration': 10.0, 'desired_blend': 0.2,
+               'desired_max_error': 0.05},
+    'compliant': {'pd_bandwidth': 8.0, 'max_acceleration': 3.0, 'desired_blend': 0.6,
+                  'desired_max_error': 0.02},
+}
+
+
 @dataclass
 class ControllerConfig:
     """Energy-MPPI controller (eq. 28-31) and the ``hmppi_controller`` node."""
@@ -535,6 +554,10 @@ class ControllerConfig:
                                  hi=1.0)
     desired_max_error: float = param(0.05, 'cap on |q_des - q| so the PD part of eq. 1 stays '
                                      'bounded after a push', 'rad', lo=0.0)
+    impedance: str = param('', 'impedance preset: stiff, medium or compliant (hand-guidable) '
+                           'sets pd_bandwidth, max_acceleration, desired_blend and '
+                           'desired_max_error together (IMPEDANCE); empty: those four as given',
+                           choices=('',) + tuple(IMPEDANCE))
     reference_timeout: float = param(0.5, 'hold when the reference is older than this', 's',
                                      lo=0.01, hi=60.0)
     state_timeout: float = param(0.05, 'stop commanding when joint_states is older than this',
@@ -545,8 +568,30 @@ class ControllerConfig:
     torch_threads: int = param(1, 'torch intra-op threads', lo=1, hi=64)
 
     def __post_init__(self):
-        """Fill the fields left empty from the robot description (:func:`complete`)."""
+        """Fill the fields left empty from the robot description; apply the impedance preset."""
         complete(self, type(self).__name__)
+        apply_impedance(self, type(self).__name__)
+
+
+def apply_impedance(cfg, source='<params>'):
+    """Set the four settings of ``cfg.impedance``'s preset (:data:`IMPEDANCE`); no preset: none.
+
+    A preset replaces its four settings; one of them also set to a value of its own (neither
+    the field's default nor the preset's) is a contradiction and raises :class:`ConfigError`
+    rather than being silently overridden.
+
+    :param cfg: a :class:`ControllerConfig`
+    :param source: origin named in error messages
+    """
+    if not cfg.impedance:
+        return
+    defaults = {f.name: f.default for f in fields(cfg)}
+    for key, value in IMPEDANCE[cfg.impedance].items():
+        mine = getattr(cfg, key)
+        if mine not in (defaults[key], value):
+            raise ConfigError(f'{source}: impedance "{cfg.impedance}" sets {key} to {value}, but '
+                              f'{key} is {mine}: leave impedance empty to choose {key} yourself')
+        setattr(cfg, key, value)
 
 
 NODE_CONFIGS = {
@@ -749,6 +794,8 @@ def validate(obj, source='<params>'):
         whose length is not the robot's joint count
     """
     complete(obj, source)
+    if isinstance(obj, ControllerConfig):
+        apply_impedance(obj, source)
     costs = getattr(obj, 'costs', None)
     if costs is not None:
         for name in costs:
