@@ -343,3 +343,14 @@ def test_wipe_sections_are_in_the_node_configs():
     assert PlannerConfig().wipe.costs[0] == 'wipe_path'
     assert ControllerConfig().force.force_kp == 0.5
     assert ControllerConfig().wipe.desired_blend == 0.05
+
+
+def test_external_force_removes_the_tool_weight_in_any_orientation():
+    from hmppi_ros.core.force import external_force
+    from hmppi_ros.core.rotations import quat_to_matrix
+    rot = quat_to_matrix([0.3, -0.5, 0.2, 0.8])
+    weight_on_sensor = rot.T @ np.array([0.0, 0.0, -1.01 * 9.81])    # in the sensor frame
+    assert external_force(weight_on_sensor, rot, 1.01) == pytest.approx(np.zeros(3), abs=1e-12)
+    # The table holds 10 N of it up: the sensor carries that much less, the tool feels +10 N.
+    pressed = rot.T @ np.array([0.0, 0.0, -1.01 * 9.81 + 10.0])
+    assert external_force(pressed, rot, 1.01) == pytest.approx([0.0, 0.0, 10.0])

@@ -157,3 +157,23 @@ def test_speed_profile_triangle_when_the_run_is_short():
     # Cruise is never reached: peak sqrt(a L) = 0.0316 m/s after 0.316 s.
     assert p.duration == pytest.approx(2 * math.sqrt(0.01 / 0.1))
     assert p.arc_at(p.duration / 2) == pytest.approx(0.005)
+
+
+def test_task_from_text_takes_one_task_for_this_robot():
+    from hmppi_ros.core.task import task_from_text
+    one = {'name': 'a', 'robot': 'fixed', 'table': {'position': [0.5, 0.0], 'size': [0.4, 0.6],
+                                                    'height': 0.2},
+           'path': [[0.45, -0.1], [0.45, 0.1]], 'force': 10.0, 'speed': 0.05}
+    task = task_from_text(yaml.safe_dump(one), 'fixed')
+    assert task.name == 'a' and task.force == 10.0
+    # A one-task list is the same task; the round trip through to_dict keeps it.
+    again = task_from_text(yaml.safe_dump([task.to_dict()]), 'fixed')
+    assert again.path.tolist() == task.path.tolist() and again.table == task.table
+    with pytest.raises(TaskFileError, match='one task per message'):
+        task_from_text(yaml.safe_dump([one, one]))
+    with pytest.raises(TaskFileError, match="this stack runs 'mobile'"):
+        task_from_text(yaml.safe_dump(one), 'mobile')
+    with pytest.raises(TaskFileError, match='not valid YAML'):
+        task_from_text('{a: [1, 2')
+    with pytest.raises(TaskFileError, match='mapping'):
+        task_from_text('3')

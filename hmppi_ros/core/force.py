@@ -948,7 +948,9 @@ class WipeController:
                                self.f_sensed, period,
                                base_yaw=float(base[2]) if ses.mobile else 0.0)
         twist = ses.base_twist(t, base, period) if ses.mobile else None
-        self.scores.add(t, self.f_sensed, tcp)
+        if ses.phase >= SETTLE:
+            # From the sensed touch on: in free air the wrist also reads the hand's inertia.
+            self.scores.add(t, self.f_sensed, tcp)
         return tau, twist
 
     def status(self):

@@ -356,8 +356,9 @@ def cmd_task(args):
                 if st.get('phase') == 0 and not st.get('finished'):
                     armed.append(st)
                     print(f'task {task.name!r} started at t = {st.get("t0", 0.0):.3f} s')
-                elif armed and st.get('phase_name'):
-                    print(f'  {st["phase_name"]} at t = {st.get("t_phase", 0.0):.3f} s')
+                elif armed and st.get('phase') != armed[-1].get('phase'):
+                    armed.append(st)
+                    print(f'  {st.get("phase_name")} at t = {st.get("t_phase", 0.0):.3f} s')
                 if armed and st.get('finished'):
                     armed.append(st)
                     return True
