@@ -13,6 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/robots', glob('config/robots/*.yaml')),
+        ('share/' + package_name + '/tasks', glob('tasks/*.yaml')),
         ('share/' + package_name + '/urdf', glob('urdf/*')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],

@@ -326,8 +326,11 @@ def task_from_text(text, robot=None, where='wipe_task'):
 
 
 def tasks_dir():
-    """The shipped task files' folder (``tasks/`` beside ``config/``)."""
-    return Path(__file__).resolve().parents[2] / 'tasks'
+    """The shipped task files' folder: ``tasks/`` beside the shipped ``config/`` (the
+    installed share folder, else the source tree's)."""
+    from .description import config_dir
+    share = config_dir().parent / 'tasks'
+    return share if share.is_dir() else Path(__file__).resolve().parents[2] / 'tasks'
 
 
 def task_path(name_or_path):
