@@ -237,7 +237,8 @@ status_pid=""
 case $rc in
   0) [ -n "$task" ] && echo "[run] done: task completed within tolerance" ||
      { [ "$keep" = 1 ] || echo "[run] done: goal reached"; } ;;
-  1) [ -n "$task" ] && echo "[run] failed: task out of tolerance (logs in ${logdir#"$root"/})" >&2 ;;
+  1) [ -n "$task" ] &&
+     echo "[run] failed: task out of tolerance (logs in ${logdir#"$root"/})" >&2 ;;
   2) echo "[run] failed: $([ -n "$task" ] && echo "task not finished" || echo "goal not" \
        "reached") within the timeout (logs in ${logdir#"$root"/})" >&2 ;;
   3)
