@@ -16,6 +16,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from hmppi_ros.ros import validation as v
 from hmppi_ros.tools import fuzz
 
 TYPES = (JointState, JointTrajectory, Float64MultiArray, SetParameters.Request)
@@ -147,3 +148,65 @@ def test_fuzz_refuses_anything_but_localhost_discovery():
                 {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.2'}):
         with pytest.raises(RuntimeError, match='only on this machine'):
             fuzz.local_only(env)
+
+
+# --------------------------------------------------------------------------------------------
+# The rules behind the four node bugs the fuzz found (validation, no ROS graph).
+
+def test_stamp_gate_ignores_far_future_stamps_and_keeps_accepting():
+    g = v.StampGate()
+    assert g.accept(10.0, now=10.0)
+    assert g.accept(10.5, now=10.0)                   # ahead, within FUTURE_STAMP_S
+    assert not g.accept(1e6, now=10.0)                # far ahead: ignored, gate not moved
+    assert g.future == 1 and g.ignored == 1 and g.last == 10.5
+    assert 'in the future' in g.reason
+    assert g.accept(10.6, now=10.6)                   # later valid messages still pass
+    assert not g.accept(10.55, now=10.6) and 'older' in g.reason
+    assert g.accept(1e6)                               # no clock known: order only
+    h = v.StampGate()
+    assert h.accept(50.0, now=0.0)                     # clock not started: no future check
+
+
+def test_stamp_gate_foreign_stamps_pass_unordered():
+    g = v.StampGate(unstamped_ok=True, foreign_ok=True)
+    assert g.accept(20.0, now=20.0)
+    assert g.check(1.8e9, now=20.0)                    # a tool's wall-clock stamp
+    g.commit(1.8e9, now=20.0)
+    assert g.last == 20.0 and g.future == 0           # ... does not move the order
+    assert g.accept(20.5, now=20.5)
+    assert not g.check(19.0, now=20.5)
+
+
+def test_clock_problem_refuses_only_negative_times():
+    assert v.clock_problem(0, 0) is None
+    assert v.clock_problem(2 ** 31 - 1, 2 ** 32 - 1) is None   # odd but a valid time
+    assert 'negative' in v.clock_problem(-5, 0)
+    assert 'negative' in v.clock_problem(-(2 ** 31), 999999999)
+
+
+def test_wrench_problem_bounds_force_and_torque():
+    lim = v.MAX_WRENCH_TORQUE_NM
+    assert v.wrench_problem([0, 0, -30.0], [0, 0, 0.5 * lim], 200.0) is None
+    assert v.wrench_problem([0, 0, 0], [0, 0, lim], 200.0) is None          # the limit itself
+    assert 'non-finite' in v.wrench_problem([math.nan, 0, 0], [0, 0, 0], 200.0)
+    assert 'non-finite' in v.wrench_problem([0, 0, 0], [0, math.inf, 0], 200.0)
+    why = v.wrench_problem([0, 0, 0], [0, 0, 1e308], 200.0)
+    assert why.startswith('|torque| = 1e+308 N*m or more') and f'{lim:g} N*m' in why
+    # 3-4-12 triangle: |t| = 13 * k, just over the limit although each component is under.
+    k = lim / 13.0 * 1.01
+    assert '|torque|' in v.wrench_problem([0, 0, 0], [3 * k, 4 * k, 12 * k], 200.0)
+    assert 'max_push_force = 200 N' in v.wrench_problem([0, 0, -1e308], [0, 0, 0], 200.0)
+    assert 'max_push_force' in v.wrench_problem([150.0, 150.0, 0], [0, 0, 0], 200.0)
+    assert '3 values' in v.wrench_problem([0, 0], [0, 0, 0], 200.0)
+
+
+def test_parameter_type_and_locked_parameter_rules():
+    for t in range(1, 10):
+        assert v.parameter_type_problem('x', t) is None
+    assert 'NOT_SET' in v.parameter_type_problem('x', 0)
+    assert 'invalid type 10' in v.parameter_type_problem('x', 10)
+    assert 'invalid type 255' in v.parameter_type_problem('x', 255)
+    assert v.locked_parameter_problem('use_sim_time', True, True) is None
+    assert 'read-only after start' in v.locked_parameter_problem('use_sim_time', True, False)
+    assert 'read-only' in v.locked_parameter_problem('use_sim_time', True, 1)   # not a bool
+    assert v.locked_parameter_problem('goal_tolerance', 0.01, 0.02) is None

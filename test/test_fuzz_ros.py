@@ -16,13 +16,9 @@ from hmppi_ros.tools import faults, fuzz
 pytestmark = pytest.mark.ros
 
 
-# Known node bugs the fuzz found (notes in the closing note of this stop, issue 15): a
-# set_parameters request with an invalid type kills any node (rclpy raises out of spin_once),
-# a 1e308 N*m ~/apply_wrench torque makes the sim's physics NaN, a negative /clock kills the
-# planner and controller, and one far-future stamp blocks every later message. Until the nodes
-# are fixed this test documents them instead of failing CI.
-@pytest.mark.xfail(run=False, reason='nodes die under the fuzz (set_parameters with an invalid '
-                   'type, 1e308 wrench torque, negative /clock, far-future stamps): issue 15')
+# The four node bugs this fuzz found first (a set_parameters value of an invalid type, a 1e308
+# N*m ~/apply_wrench torque, a negative /clock, a far-future stamp) have focused tests in
+# test_ros_fuzz_bugs.py.
 def test_fuzz_then_a_goal_is_reached(start_stack):
     s, obs = start_stack('fixed')
     probe = faults.Probe(s, obs)

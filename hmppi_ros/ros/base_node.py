@@ -105,6 +105,182 @@ def on_clock_jump_back(node, callback):
     return node.get_clock().create_jump_callback(threshold, post_callback=post)
 
 
+class InputGuards:
+    """What :func:`harden` refused on one node (counts for its diagnostics).
+
+    :param node: the rclpy node (for the log)
+    """
+
+    def __init__(self, node):
+        from . import validation
+        self.node = node
+        self.refused_parameters = 0
+        self.dropped_clocks = 0
+        self.clock_guarded = False
+        self.throttle = validation.LogThrottle(1.0)
+
+    def warn(self, text):
+        """Log ``text`` at most once a second per kind of fault.
+
+        :param text: the warning
+        """
+        from . import validation
+        key = validation.reason_key(text)
+        if self.throttle.ready(key, time.monotonic()):
+            more = self.throttle.take_suppressed(key)
+            self.node.get_logger().warn(text + (f' ({more} more since the last note)'
+                                                if more else ''))
+
+    def refuse(self, reason):
+        """Count and log a refused parameter set; return its ``SetParametersResult``.
+
+        :param reason: why
+        """
+        from rcl_interfaces.msg import SetParametersResult
+        self.refused_parameters += 1
+        self.warn(f'refused set_parameters: {reason}')
+        return SetParametersResult(successful=False, reason=reason)
+
+
+def harden(node):
+    """Guard a node against inputs that rclpy itself does not survive; return the guards.
+
+    The fuzz (``hmppi faults --fuzz``) found them; each is refused with a log line instead:
+
+    - a ``set_parameters`` (or ``set_parameters_atomically``) value whose type is not a
+      ``ParameterType`` made rclpy's parameter service raise out of the executor, and a NOT_SET
+      value would undeclare the parameter (:func:`guard_parameter_services`);
+    - ``use_sim_time`` changed at runtime switched the node's clock under its timers and
+      stamps (:func:`lock_parameters`);
+    - a ``/clock`` with negative seconds made rclpy's time source raise
+      (:func:`guard_clock`).
+
+    :param node: an rclpy node, before it is added to an executor
+    :returns: :class:`InputGuards`, also kept as ``node.input_guards``
+    """
+    guards = InputGuards(node)
+    guard_parameter_services(node, guards)
+    lock_parameters(node, guards)
+    guards.clock_guarded = guard_clock(node, guards)
+    node.input_guards = guards
+    return guards
+
+
+def guard_parameter_services(node, guards):
+    """Check the value types of parameter set requests before rclpy converts them.
+
+    Wraps the callbacks of the node's ``~/set_parameters`` and ``~/set_parameters_atomically``
+    services (rclpy's :class:`~rclpy.parameter_service.ParameterService`): a value of an
+    invalid type or NOT_SET gets a failed result with the reason
+    (:func:`~hmppi_ros.validation.parameter_type_problem`); the others go to rclpy one by one,
+    as before. Anything rclpy or an on-set callback still raises becomes a failed result too.
+
+    :param node: the rclpy node
+    :param guards: :class:`InputGuards`
+    """
+    from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+
+    from . import validation
+
+    def problem(p):
+        return validation.parameter_type_problem(p.name, p.value.type)
+
+    def failed(p, exc):
+        node.get_logger().error(f'set_parameters of "{p.name}" raised {type(exc).__name__}: '
+                                f'{exc}')
+        return guards.refuse(f'parameter "{p.name}": {type(exc).__name__}: {exc}')
+
+    def each(inner):
+        def callback(request, response):
+            for p in request.parameters:
+                why = problem(p)
+                if why is not None:
+                    response.results.append(guards.refuse(why))
+                    continue
+                try:
+                    one = inner(SetParameters.Request(parameters=[p]),
+                                SetParameters.Response())
+                    response.results.extend(one.results)
+                except Exception as exc:  # never out of the executor: the node would die
+                    response.results.append(failed(p, exc))
+            return response
+        return callback
+
+    def atomic(inner):
+        def callback(request, response):
+            for p in request.parameters:
+                why = problem(p)
+                if why is not None:
+                    response.result = guards.refuse(why)
+                    return response
+            try:
+                return inner(request, response)
+            except Exception as exc:  # never out of the executor
+                response.result = failed(request.parameters[0], exc)
+                return response
+        return callback
+
+    for srv in node.services:
+        if srv.srv_type is SetParameters:
+            srv.callback = each(srv.callback)
+        elif srv.srv_type is SetParametersAtomically:
+            srv.callback = atomic(srv.callback)
+
+
+def lock_parameters(node, guards):
+    """Refuse runtime changes of :data:`~hmppi_ros.validation.LOCKED_PARAMETERS`.
+
+    The on-set callback goes first (rclpy runs the newest first), so the time source never
+    sees a refused ``use_sim_time``. Setting the current value again passes.
+
+    :param node: the rclpy node
+    :param guards: :class:`InputGuards`
+    """
+    from rcl_interfaces.msg import SetParametersResult
+
+    from . import validation
+
+    def on_set(params):
+        for p in params:
+            if p.name in validation.LOCKED_PARAMETERS and node.has_parameter(p.name):
+                why = validation.locked_parameter_problem(p.name, node.get_parameter(p.name).value,
+                                                          p.value)
+                if why is not None:
+                    return guards.refuse(why)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+
+
+def guard_clock(node, guards):
+    """Drop ``/clock`` messages rclpy cannot turn into a time (negative seconds), with a log.
+
+    rclpy's time source subscribes to ``/clock`` when ``use_sim_time`` is on (locked after
+    start, so the subscription stays the same); its callback is wrapped. Backward jumps (a
+    restarted simulator) still pass: :func:`on_clock_jump_back` handles them.
+
+    :param node: the rclpy node
+    :param guards: :class:`InputGuards`
+    :returns: True when a ``/clock`` subscription was guarded
+    """
+    from . import validation
+    sub = getattr(getattr(node, '_time_source', None), '_clock_sub', None)
+    if sub is None:
+        return False
+    inner = sub.callback
+
+    def on_clock(msg):
+        why = validation.clock_problem(msg.clock.sec, msg.clock.nanosec)
+        if why is not None:
+            guards.dropped_clocks += 1
+            guards.warn(f'dropped /clock: {why}; keeping the current time')
+            return
+        inner(msg)
+
+    sub.callback = on_clock
+    return True
+
+
 def set_torch_threads(n=1):
     """Limit torch to ``n`` intra-op threads (DESIGN §6: 2-thread ops slow 15-20x on 2 cores).
 
@@ -140,7 +316,8 @@ class OrderedInputs:
     """
 
     def _in_order(self, topic, msg):
-        """Return True when ``msg``'s stamp is not older than the topic's last accepted one.
+        """Return True when ``msg``'s stamp is in order (not older than the topic's last
+        accepted one, not far ahead of the node's clock: :class:`~hmppi_ros.validation.StampGate`).
 
         :param topic: gate name
         :param msg: a message with a header
@@ -148,10 +325,9 @@ class OrderedInputs:
         from . import msgs
         gate = self.gates[topic]
         t = msgs.to_sec(msg.header.stamp)
-        if gate.accept(t):
+        if gate.accept(t, sim_seconds(self)):
             return True
-        self._warn_throttled(f'ignored {topic} stamped {t:.3f} s: older than the last '
-                             f'accepted ({gate.last:.3f} s)', key=topic)
+        self._warn_throttled(f'ignored {topic} stamped {t:.3f} s: {gate.reason}', key=topic)
         return False
 
     def _warn_throttled(self, text, key=None):
@@ -263,6 +439,7 @@ def run(node_factory, args=None, spin=None):
     code = 0
     try:
         node = node_factory()
+        harden(node)
         executor = make_executor()
         executor.add_node(node)
         (spin or spin_forever)(node, executor)

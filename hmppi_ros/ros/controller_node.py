@@ -383,6 +383,9 @@ class ControllerNode(bn.OrderedInputs, Node):
         for k in ('cost', 'ess'):
             if k in self.last_info:
                 values[k] = float(self.last_info[k])
+        for k in ('nonfinite_resets', 'nonfinite_samples'):  # the MPPI core's guard
+            if k in self.last_info:
+                values[k] = int(self.last_info[k])
         level, message = 'ok', 'tracking'
         if self.holding:
             level = 'warn'

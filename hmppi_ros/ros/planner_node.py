@@ -20,10 +20,13 @@ foreign frame is rejected with a log line (a non-unit quaternion is normalised, 
 a goal outside the workspace (:func:`~hmppi_ros.validation.reach_check`) is accepted but
 reported unreachable in ``/diagnostics`` (WARN), and the planner aims at the closest reachable
 point instead. ``joint_states``, ``odom``, ``ee_pose`` and ``goal_pose`` older than the last
-accepted message (header stamp) are ignored. A joint state older than :data:`STATE_STALE_S`
-is not planned from. When the clock jumps back (a restarted simulator) the warm start, the
-stamps and the goal timer are reset and planning resumes from the new state with the same
-goal; a restarted planner starts from the current state with its default (parameter) goal.
+accepted message (header stamp) are ignored, and so are the first three when stamped more than
+:data:`~hmppi_ros.validation.FUTURE_STAMP_S` ahead of the node's clock (a goal stamped so far
+ahead, e.g. by a tool on its wall clock, is accepted without moving the order). A joint state
+older than :data:`STATE_STALE_S` is not planned from. When the clock jumps back (a restarted
+simulator) the warm start, the stamps and the goal timer are reset and planning resumes from the
+new state with the same goal; a restarted planner starts from the current state with its
+default (parameter) goal.
 
 Force tasks (issue 12, docs/force.md): while a task from ``wipe_task`` runs, plans come from a
 second planner built with the ``wipe.costs`` list (``wipe_path`` instead of ``pose``), whose
@@ -154,7 +157,8 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.jumps_back = 0
         self.gates = {'joint_states': validation.StampGate(), 'odom': validation.StampGate(),
                       'ee_pose': validation.StampGate(),
-                      'goal_pose': validation.StampGate(unstamped_ok=True)}
+                      # A goal tool stamping with its own wall clock is unordered, not wrong.
+                      'goal_pose': validation.StampGate(unstamped_ok=True, foreign_ok=True)}
         self.clock = validation.ClockMonitor()
         self.throttle = validation.LogThrottle(1.0)
         self.jump_handle = bn.on_clock_jump_back(self, self.on_clock_back)
@@ -237,12 +241,13 @@ class PlannerNode(bn.OrderedInputs, Node):
             return
         gate = self.gates['goal_pose']
         t = msgs.to_sec(msg.header.stamp)
-        if not gate.check(t):
+        now = bn.sim_seconds(self)
+        if not gate.check(t, now):
             self._reject('goal_pose', f'stamp {t:.3f} s is older than the last accepted goal '
                          f'({gate.last:.3f} s)')
             return
         if self.set_goal(pos, quat, 'goal_pose'):
-            gate.commit(t)  # a rejected goal does not move the order on
+            gate.commit(t, now)  # a rejected goal does not move the order on
 
     def _reject(self, source, why):
         """Log and count a rejected goal; the diagnostics show it for a few seconds.
@@ -469,12 +474,17 @@ class PlannerNode(bn.OrderedInputs, Node):
             'rejected_goals': self.rejected_goals,
             'last_rejected_goal': self.last_rejection or '-',
             'ignored_out_of_order': sum(g.ignored for g in self.gates.values()),
+            'ignored_future': sum(g.future for g in self.gates.values()),
             'stale_state_skips': self.stale_skips,
             'clock_jumps_back': self.jumps_back,
             'clock_stalled_s': self.clock.stalled_for(wall_now),
             'mode': self.cfg.mode,
             'skipped_cycles': self.skipped,
         }
+        guards = getattr(self, 'input_guards', None)  # set by base_node.harden
+        if guards is not None:
+            values['refused_parameter_sets'] = guards.refused_parameters
+            values['dropped_clocks'] = guards.dropped_clocks
         if self.win.samples:
             a = np.asarray(self.win.samples)
             values['compute_ms_p50'] = float(np.median(a))
@@ -483,6 +493,10 @@ class PlannerNode(bn.OrderedInputs, Node):
             for k in ('cost', 'ess'):
                 if k in self.last_plan.info:
                     values[k] = float(self.last_plan.info[k])
+            # The MPPI core's non-finite guard: resets so far, bad samples in the last cycle.
+            for k in ('nonfinite_resets', 'nonfinite_samples'):
+                if k in self.last_plan.info:
+                    values[k] = int(self.last_plan.info[k])
             values.update(viz.cost_share_values(self.last_plan.info.get('cost_terms')))
         level, message = 'ok', 'goal reached' if tr.reached else 'moving to the goal'
         if not self.reach.reachable:

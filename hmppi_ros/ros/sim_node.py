@@ -127,6 +127,7 @@ class SimNode(Node):
         self.hold_start = 0.0       # published sim time the current/last hold began
         self.last_cmd_sim = None    # published sim time of the last accepted command
         self.pushes = 0
+        self.rejected_wrenches = 0
         self.dropped_cmds = 0
         self.clipped_cmds = 0
         self.clip_steps_before = 0  # world.clip_count restarts at ~/reset; this keeps the sum
@@ -392,17 +393,8 @@ class SimNode(Node):
         self.twist_time = self.world.time
 
     def _check_wrench(self, force, torque):
-        """Return a reason string if the wrench is not acceptable, else None."""
-        f = np.asarray(force, dtype=float)
-        t = np.asarray(torque, dtype=float)
-        if f.shape != (3,) or t.shape != (3,):
-            return 'force and torque need 3 values each'
-        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(t))):
-            return 'non-finite force or torque'
-        fn = float(np.linalg.norm(f))
-        if fn > self.cfg.max_push_force:
-            return f'|force| = {fn:.1f} N exceeds max_push_force = {self.cfg.max_push_force} N'
-        return None
+        """Return why a wrench is not acceptable, or None (:func:`validation.wrench_problem`)."""
+        return validation.wrench_problem(force, torque, self.cfg.max_push_force)
 
     def push_link(self, link=''):
         """Return the link a push acts on: ``link``, else ``push.link``, else the end effector.
@@ -416,13 +408,14 @@ class SimNode(Node):
         link, force, torque = msgs.wrench_arrays(msg)
         link = self.push_link(link)
         why = self._check_wrench(force, torque)
+        if why is None:
+            try:
+                self.world.set_wrench(link, force, torque)
+            except (ValueError, KeyError) as exc:
+                why = str(exc)
         if why is not None:
-            self.get_logger().warn(f'rejected ~/apply_wrench on {link}: {why}')
-            return
-        try:
-            self.world.set_wrench(link, force, torque)
-        except (ValueError, KeyError) as exc:
-            self.get_logger().warn(f'rejected ~/apply_wrench on {link}: {exc}')
+            self.rejected_wrenches += 1
+            self._warn_throttled(f'rejected ~/apply_wrench on {link}: {why}')
             return
         what = 'cleared' if not (np.any(force) or np.any(torque)) else 'holding'
         self.get_logger().info(f'~/apply_wrench {what} on {link}: force {force.tolist()} N, '
@@ -528,6 +521,7 @@ class SimNode(Node):
             'late_ticks': self.late_ticks,
             'dropped_ticks': self.dropped_ticks,
             'pushes': self.pushes,
+            'rejected_wrenches': self.rejected_wrenches,
             'sched_fifo': self.fifo,
         }
         values.update(self.win_steps.stats('step_compute_ms'))

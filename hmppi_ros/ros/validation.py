@@ -26,6 +26,9 @@ FLOOR_Z_M = 0.0
 REACH_MARGIN_M = 0.03
 # Parameters rclpy or the RMW may own that no config dataclass lists.
 FOREIGN_PARAMETER_PREFIXES = ('qos_overrides.',)
+# A stamp this far ahead of the reader's clock is not from this clock (StampGate). A starved
+# reader's clock may lag its newest message by a few control periods, never by a second.
+FUTURE_STAMP_S = 1.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -39,47 +42,99 @@ class StampGate:
     gate. :meth:`reset` forgets the order, e.g. after the clock jumped back (a restarted sim
     starts its stamps at zero again).
 
+    A stamp more than ``max_ahead`` seconds after the reader's clock (``now``, when given and
+    positive) would move the gate past every real message to come: it is ignored and counted
+    in :attr:`future` (and :attr:`ignored`), or, with ``foreign_ok``, it passes without moving
+    the gate (a goal tool stamping with its own wall clock is not wrong, just unordered).
+
     :param unstamped_ok: let zero stamps through
+    :param max_ahead: s a stamp may lead the reader's clock (None: no limit)
+    :param foreign_ok: pass stamps beyond ``max_ahead`` unordered instead of ignoring them
     """
 
-    def __init__(self, unstamped_ok=False):
+    def __init__(self, unstamped_ok=False, max_ahead=FUTURE_STAMP_S, foreign_ok=False):
         self.unstamped_ok = unstamped_ok
+        self.max_ahead = max_ahead
+        self.foreign_ok = foreign_ok
         self.last = None
         self.ignored = 0
+        self.future = 0
+        self.reason = ''
 
-    def check(self, t):
-        """Return True when a message stamped ``t`` is in order; remember nothing.
-
-        :param t: header stamp, s
-        """
+    def _unordered(self, t, now):
+        """Return True when ``t`` is exempt from the order (unstamped, or foreign and ahead)."""
         if self.unstamped_ok and t == 0.0:
             return True
+        return self.foreign_ok and self.ahead(t, now)
+
+    def ahead(self, t, now):
+        """Return True when ``t`` leads the clock ``now`` by more than ``max_ahead``.
+
+        :param t: header stamp, s
+        :param now: the reader's clock, s (None or <= 0: not known yet, never ahead)
+        """
+        return (self.max_ahead is not None and now is not None and now > 0.0
+                and t > now + self.max_ahead)
+
+    def check(self, t, now=None):
+        """Return True when a message stamped ``t`` is in order; remember nothing.
+
+        On False, :attr:`reason` says why (older than the last accepted, or in the future).
+
+        :param t: header stamp, s
+        :param now: the reader's clock, s (for the future check)
+        """
+        if self._unordered(t, now):
+            return True
+        if self.ahead(t, now):
+            self.ignored += 1
+            self.future += 1
+            self.reason = (f'{t - now:.3f} s in the future (clock {now:.3f} s; more than '
+                           f'{self.max_ahead:g} s ahead)')
+            return False
         if self.last is not None and t < self.last:
             self.ignored += 1
+            self.reason = f'older than the last accepted ({self.last:.3f} s)'
             return False
         return True
 
-    def commit(self, t):
+    def commit(self, t, now=None):
         """Remember ``t`` as the last accepted stamp (after the message itself was accepted).
 
         :param t: header stamp, s
+        :param now: the reader's clock, s (a foreign stamp is not remembered)
         """
-        if not (self.unstamped_ok and t == 0.0):
+        if not self._unordered(t, now):
             self.last = t
 
-    def accept(self, t):
+    def accept(self, t, now=None):
         """Return True when a message stamped ``t`` is in order, and remember its stamp.
 
         :param t: header stamp, s
+        :param now: the reader's clock, s (for the future check)
         """
-        if not self.check(t):
+        if not self.check(t, now):
             return False
-        self.commit(t)
+        self.commit(t, now)
         return True
 
     def reset(self):
-        """Forget the last accepted stamp (the ignored count is kept)."""
+        """Forget the last accepted stamp (the ignored counts are kept)."""
         self.last = None
+
+
+def clock_problem(sec, nanosec):
+    """Return why a ``/clock`` message cannot be a ROS time, or None when it can.
+
+    rclpy's ``Time`` refuses negative seconds (and raised inside the time source's callback,
+    which killed the node); an unnormalised ``nanosec`` is a valid (if odd) time.
+
+    :param sec: ``clock.sec`` (int32)
+    :param nanosec: ``clock.nanosec`` (uint32)
+    """
+    if sec < 0 or nanosec < 0:
+        return f'negative time ({sec} s, {nanosec} ns)'
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -187,6 +242,41 @@ def reach_check(position, robot, margin=REACH_MARGIN_M, floor=None):
         why.append(f'height {p[2]:.3f} m is below {floor:.2f} m (the hand would touch the '
                    'floor)')
     return Reach(False, target, float(np.linalg.norm(p - target)), '; '.join(why))
+
+
+# --------------------------------------------------------------------------------------------
+# Wrenches (the sim's ~/apply_wrench and ~/push).
+
+#: largest accepted |torque| of a wrench, N*m: the sim's default max_push_force (200 N) at a
+#: 0.25 m lever (about the hand's length). Beyond it (or non-finite) a wrench is rejected:
+#: PyBullet integrates whatever it gets, and a 1e308 N*m torque turned the physics into NaN.
+MAX_WRENCH_TORQUE_NM = 50.0
+
+
+def wrench_problem(force, torque, max_force, max_torque=MAX_WRENCH_TORQUE_NM):
+    """Return why a wrench is not acceptable, or None.
+
+    :param force: ``(3,)`` N
+    :param torque: ``(3,)`` N*m
+    :param max_force: largest accepted |force|, N (the sim's ``max_push_force``)
+    :param max_torque: largest accepted |torque|, N*m
+    """
+    f = np.asarray(force, dtype=float)
+    t = np.asarray(torque, dtype=float)
+    if f.shape != (3,) or t.shape != (3,):
+        return 'force and torque need 3 values each'
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(t))):
+        return 'non-finite force or torque'
+    # Norms of huge finite values overflow to inf: compare the largest component first.
+    fn = float(np.linalg.norm(f)) if np.max(np.abs(f)) <= max_force else math.inf
+    if fn > max_force:
+        shown = f'{fn:.1f} N' if math.isfinite(fn) else f'{np.max(np.abs(f)):.3g} N or more'
+        return f'|force| = {shown} exceeds max_push_force = {max_force:g} N'
+    tn = float(np.linalg.norm(t)) if np.max(np.abs(t)) <= max_torque else math.inf
+    if tn > max_torque:
+        shown = f'{tn:.1f} N*m' if math.isfinite(tn) else f'{np.max(np.abs(t)):.3g} N*m or more'
+        return f'|torque| = {shown} exceeds the limit of {max_torque:g} N*m'
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -316,6 +406,46 @@ def describe_unknown(unknown, node_name):
     for name, hint in unknown:
         parts.append(f'"{name}"' + (f' (did you mean "{hint}"?)' if hint else ''))
     return f'unknown parameter(s) for {node_name}: ' + ', '.join(parts)
+
+
+#: ``rcl_interfaces/ParameterType`` values with a value field (0 is NOT_SET)
+PARAMETER_TYPES = range(1, 10)
+#: parameters no node may change after start: rclpy's time source switches clocks on
+#: ``use_sim_time``, and every stamp, timer and gate of a running node assumes one clock
+LOCKED_PARAMETERS = ('use_sim_time',)
+
+
+def parameter_type_problem(name, type_):
+    """Return why a set request's value type cannot be applied, or None.
+
+    rclpy's parameter service converts the type with ``Parameter.Type(type)``, which raises on
+    anything but 0-9 (the exception left the executor and killed the node); a NOT_SET value
+    (0) would undeclare the parameter, which no node here supports.
+
+    :param name: parameter name
+    :param type_: ``ParameterValue.type``
+    """
+    if type_ == 0:
+        return (f'parameter "{name}": no value (type NOT_SET); deleting a parameter is not '
+                'supported')
+    if type_ not in PARAMETER_TYPES:
+        return f'parameter "{name}": invalid type {type_} (a ParameterType is 1-9)'
+    return None
+
+
+def locked_parameter_problem(name, old, new):
+    """Return why a runtime change of a :data:`LOCKED_PARAMETERS` entry is refused, or None.
+
+    Setting the same value again is no change and passes.
+
+    :param name: parameter name
+    :param old: its current value
+    :param new: the requested value
+    """
+    if name in LOCKED_PARAMETERS and (type(new) is not type(old) or new != old):
+        return (f'parameter "{name}" is read-only after start (is {old!r}, asked {new!r}); '
+                'restart the node to change it')
+    return None
 
 
 _RANGE = re.compile(r'Parameter (\S+) out of range Min: (\S+), Max: (\S+), value: (.*)$')
