@@ -313,7 +313,9 @@ def test_mobile_base_approaches_far_goal_by_base_motion():
     p.set_goal(goal, [1.0, 0.0, 0.0, 0.0])
     q, qd, base, t = READY.copy(), np.zeros(N), np.zeros(3), 0.0
     errors, bases, postures = [], [], []
-    while t < 6.0:
+    # 8 s: the last centimetre takes until ~6.5 s here (10.9 mm at 6 s on this CPU; CI's CPU
+    # got under 10 mm by then, so a 6 s window was a coin toss on the numerics).
+    while t < 8.0:
         state = RobotState(q=q, qd=qd, base=base, base_vel=np.zeros(3), time=t)
         errors.append(p.goal_error(state)[0])
         bases.append(base.copy())
