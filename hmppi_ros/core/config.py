@@ -382,8 +382,9 @@ class SimConfig:
     tool_contact_damping: float = param(1.0e3, 'contact damping of the tool links', 'N*s/m',
                                         lo=0.0)
     table_friction: float = param(0.3, 'lateral friction of a task table top', lo=0.0, hi=5.0)
-    ft_sensor_every: int = param(1, 'publish ft_sensor every N physics steps while a table '
-                                 'is present (1 or 2 keep >= 500 Hz)', lo=1, hi=2)
+    ft_sensor_every: int = param(2, 'publish ft_sensor every N physics steps while a table '
+                                 'is present (2: 500 Hz, half the 1 kHz callbacks the '
+                                 'controller serves; 1: every step)', lo=1, hi=2)
     push: PushConfig = section(PushConfig)
 
     def __post_init__(self):
