@@ -254,6 +254,15 @@ def test_short_hierarchical_trial_reaches_goal():
     assert m['final_position_error_m'] < 0.01 and m['final_orientation_error_rad'] < 0.1
     # Stopped early: the hold (0.25 s) plus the settle time after the reach.
     assert m['sim_time_s'] <= m['time_to_goal_s'] + 0.25 + 0.1 + 0.01
+    # Holding over the 0.35 s watched after the hold began: inside the 1 cm tolerance.
+    assert m['held_s'] == pytest.approx(0.25 + 0.1, abs=0.002)
+    assert m['held_max_error_m'] < 0.01
+
+
+def test_unreached_trial_has_no_holding_figure():
+    far = Goal(position=[0.3, 0.6, 0.2], orientation=[1.0, 0.0, 0.0, 0.0], name='far')
+    m = runner().run(far, timeout=0.3, settle=0.1).metrics()
+    assert not m['success'] and m['held_max_error_m'] is None and m['held_s'] is None
 
 
 def test_push_trial_recovers():

@@ -44,6 +44,9 @@ def build_parser(prog='hmppi experiment'):
     p.add_argument('--timeout', type=float, help='per-trial timeout, sim s')
     p.add_argument('--max-goals', type=int, help='use only the first N goals (quick runs)')
     p.add_argument('--no-snapshots', action='store_true', help='skip the snapshot strips')
+    p.add_argument('--settle', type=float, metavar='S', help='keep each trial running S sim '
+                   'seconds after it reached its goal (default 0.3); results give '
+                   'held_max_error_m, the largest position error over them')
     p.add_argument('--record', action='store_true', help='save each trial as DIR/recordings/'
                    'MODE_NN_GOAL.mcap (ROS 2 schemas; replay: hmppi view --replay FILE)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
@@ -88,7 +91,7 @@ def main(argv=None):
             args.name, config=args.config, goals_file=args.goals, out_dir=args.out,
             seed=args.seed, modes=args.modes, ros=args.ros, timeout=args.timeout,
             snapshots=not args.no_snapshots, max_goals=args.max_goals, overrides=overrides,
-            record=args.record,
+            record=args.record, settle=args.settle,
             command='hmppi experiment ' + ' '.join(shlex.quote(a) for a in argv))
     except (GoalFileError, ConfigError, ValueError) as exc:
         print(f'hmppi experiment: error: {exc}', file=sys.stderr)

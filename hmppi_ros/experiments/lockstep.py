@@ -207,6 +207,11 @@ class TrialRecord:
             'final_position_error_m': float(s['pos_err'][-1]),
             'final_orientation_error_rad': float(s['ori_err'][-1]),
             'min_position_error_m': float(s['pos_err'].min()),
+            # Holding (issue 15): the largest position error from the start of the hold that
+            # counted as reached to the end of the trial (run ``--settle S`` to watch S s).
+            'held_max_error_m': (None if start is None
+                                 else float(s['pos_err'][t >= start].max())),
+            'held_s': None if start is None else float(t[-1] - start),
             'max_deviation_m': float(s['ref_dev'].max()),
             'max_deviation_after_push_m': max(dev_after) if dev_after else None,
             'recovery_time_s': (None if not recov or any(r is None for r in recov)

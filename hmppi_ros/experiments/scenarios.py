@@ -263,7 +263,8 @@ def decimate(rec, every=5):
 
 def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, modes=None,
                    ros=False, timeout=None, snapshots=True, max_goals=None, overrides=None,
-                   command=None, stream=None, runner_factory=None, record=False):
+                   command=None, stream=None, runner_factory=None, record=False,
+                   settle=None):
     """Run an experiment and write its outputs.
 
     :param name: ``compare``, ``push`` or ``mobile``
@@ -280,6 +281,8 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     :param command: the command line recorded in the report
     :param stream: progress output (default stderr)
     :param runner_factory: ``f(config, mode, overrides, seed)`` (tests; default lock-step/ROS)
+    :param settle: sim seconds to keep running after a trial reached its goal (default: the
+        experiment's); ``held_max_error_m`` is the largest position error over them
     :param record: write each trial to ``DIR/recordings/<mode>_<goal>.mcap`` (replay with
         ``hmppi view --replay FILE``); the trial's entry gains ``recording``
     :returns: the ``results.json`` content as a dict
@@ -345,7 +348,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
                     if snap_dir.exists():
                         shutil.rmtree(snap_dir)
                 rec = runners[mode].run(goal, timeout=timeout, trial_index=gi,
-                                        settle=exp.settle,
+                                        settle=exp.settle if settle is None else settle,
                                         snapshot_every=exp.snapshot_every if snap_dir else None,
                                         snapshot_dir=snap_dir,
                                         camera=camera_for(name, goal, mobile, robot))
