@@ -25,12 +25,12 @@ from hmppi_ros.ros.viz import QOS_LATCHED
 
 pytestmark = pytest.mark.ros
 
-# A 6 cm stroke on a high table right under the hand's start (as test_wipe.py's), so the run
-# spends its sim time on the contact.
+# A 6 cm stroke on stroke_30cm's table: its top (0.2 m) stays clear of the planner's default
+# goal (hand at 0.4 m, tool tip at 0.28 m), where the hand goes before the task arrives.
 SHORT = {
     'name': 'short_ros', 'robot': 'fixed',
-    'table': {'position': [0.4, 0.0], 'size': [0.4, 0.6], 'height': 0.4},
-    'path': [[0.31, -0.03], [0.31, 0.03]], 'force': 10.0, 'speed': 0.05, 'timeout': 20.0,
+    'table': {'position': [0.55, 0.0], 'size': [0.6, 1.0], 'height': 0.2},
+    'path': [[0.45, -0.03], [0.45, 0.03]], 'force': 10.0, 'speed': 0.05, 'timeout': 25.0,
 }
 
 

@@ -414,20 +414,20 @@ class PlannerNode(bn.OrderedInputs, Node):
 
     def _wipe_cycle(self, now):
         """Set the wipe planner's per-step targets for a plan at ``now``; returns the planner
-        to use (the normal one until the hand pose is known)."""
+        to use (the normal one until the controller's first state and the hand pose are
+        known)."""
         ses = self.wipe
-        if self.ee_latest is None:
-            return self.planner
+        if self.ee_latest is None or (not ses.started and self.wipe_pending is None):
+            return self.planner    # the task starts with the controller's first state
         pos, quat = self.ee_latest
         rot = quat_to_matrix(quat)
         if not ses.started:
             state = msgs.robot_state(self.js, self.odom if self.mobile else None, self.joints)
             ses.start(now, pos, rot, state.base if self.mobile else None)
+            ses.apply_state(self.wipe_pending)     # the owner's start time and pose
+            self.wipe_pending = None
             self.wipe_term.set_rotation(ses.rotation)
             self.wipe_planner.reset()
-            if self.wipe_pending is not None:
-                ses.apply_state(self.wipe_pending)
-                self.wipe_pending = None
         tcp = pos + ses.tool_length * rot[:, 2]
         pts, base_pts = ses.targets(now, pos, tcp, self.wipe_term.step_times)
         self.wipe_term.set_targets(pts, base_pts, ses.base_yaw)
