@@ -7,6 +7,7 @@ the wrist sensor (the live stack has no other force), computed twice: by the con
 """
 
 import json
+import os
 import subprocess
 import sys
 
@@ -24,6 +25,11 @@ from hmppi_ros.ros import msgs
 from hmppi_ros.ros.viz import QOS_LATCHED
 
 pytestmark = pytest.mark.ros
+# Sim seconds per wall second (hmppi_sim real_time_pace). The figures are sim-time physics; a
+# pace below 1 only gives the planner and controller more wall time per sim second, which a
+# 2-core machine shared by several test runs needs (at a load of 10 and pace 1 the planner's
+# references came up to 6 s apart). HMPPI_WIPE_PACE=1 runs it in real time.
+PACE = float(os.environ.get('HMPPI_WIPE_PACE', '0.5'))
 
 # A 6 cm stroke on stroke_30cm's table: its top (0.2 m) stays clear of the planner's default
 # goal (hand at 0.4 m, tool tip at 0.28 m), where the hand goes before the task arrives.
@@ -34,8 +40,8 @@ SHORT = {
 }
 
 
-def test_a_wipe_task_on_the_live_stack_holds_the_force_and_the_path(stack, tmp_path):
-    s, obs = stack
+def test_a_wipe_task_on_the_live_stack_holds_the_force_and_the_path(start_stack, tmp_path):
+    s, obs = start_stack('fixed', overrides={'sim': [f'real_time_pace:={PACE:.3f}']})
     states = obs.watch('/hmppi_controller/wipe_state', String, keep=100, qos=QOS_LATCHED)
     fts = obs.watch('/ft_sensor', WrenchStamped, keep=200000)
     poses = obs.watch('/ee_pose', PoseStamped, keep=20000)
@@ -43,11 +49,12 @@ def test_a_wipe_task_on_the_live_stack_holds_the_force_and_the_path(stack, tmp_p
     task_file.write_text(yaml.safe_dump([SHORT]))
     proc = subprocess.Popen([sys.executable, '-m', 'hmppi_ros.tools.cli', 'task', str(task_file),
                              '--wait', '--subscribers', '3', '--timeout', '60',
-                             '--wait-timeout', '240'],
+                             '--wait-timeout', f'{60 + 60 / PACE:.0f}'],
                             env=s.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
-        assert obs.spin_until(lambda: proc.poll() is not None, 300, s), 'hmppi task hung'
+        assert obs.spin_until(lambda: proc.poll() is not None, 120 + 60 / PACE, s), \
+            'hmppi task hung'
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -57,7 +64,7 @@ def test_a_wipe_task_on_the_live_stack_holds_the_force_and_the_path(stack, tmp_p
     assert final, f'no finished wipe_state\n{out}\n{s.logs()}'
     r = final[-1]['result']
     ev = final[-1]['events']
-    print('ROS wipe figures (wrist sensor, controller):', json.dumps(r))
+    print(f'ROS wipe figures (wrist sensor, controller, pace {PACE}):', json.dumps(r))
 
     # ft_sensor: the hand frame, every physics step (>= 500 Hz of sim time).
     assert fts and fts[-1].header.frame_id == 'panda_hand'

@@ -363,6 +363,9 @@ class SimConfig:
                                   'arm_mount', 'm', per_joint=False, length=3)
     gui: bool = param(False, 'open the PyBullet GUI (needs a display)')
     real_time: bool = param(True, 'pace stepping to the wall clock (node only)')
+    real_time_pace: float = param(1.0, 'with real_time: sim seconds per wall second (below 1 '
+                                  'gives the planner and controller more wall time per sim '
+                                  'second on a loaded machine; node only)', lo=0.05, hi=1.0)
     sched_fifo: bool = param(True, 'try SCHED_FIFO real-time priority for the sim process')
     ee_pose_rate: float = param(100.0, 'ee_pose and odom publish rate', 'Hz', lo=1.0, hi=1000.0)
     command_timeout: float = param(0.05, 'hold the arm when no valid torque for this long (at '

@@ -330,25 +330,26 @@ class SimNode(Node):
                 executor.spin_once(timeout_sec=0.0)
             return
         next_t = time.monotonic()
+        period = self.dt / float(self.cfg.real_time_pace)   # wall s per physics step
         while bn.ok(ctx):
             now = time.monotonic()
             if now < next_t:
                 executor.spin_once(timeout_sec=next_t - now)
                 continue
-            if now - next_t > self.dt:
+            if now - next_t > period:
                 self.late_ticks += 1
             n = 0
             while now >= next_t and n < MAX_BURST:
                 t0 = time.perf_counter()
                 self.step_once()
                 self.win_steps.tick(1e3 * (time.perf_counter() - t0))
-                next_t += self.dt
+                next_t += period
                 n += 1
             backlog = time.monotonic() - next_t
             if backlog > MAX_LAG_S:
-                skipped = int(backlog / self.dt)
+                skipped = int(backlog / period)
                 self.dropped_ticks += skipped
-                next_t += skipped * self.dt
+                next_t += skipped * period
             # One callback between bursts keeps commands fresh without starving the physics.
             executor.spin_once(timeout_sec=0.0)
 
@@ -528,7 +529,7 @@ class SimNode(Node):
         if self.mobile:
             values['clipped_twists'] = self.world.twist_clip_count
         level, message = 'ok', f'RTF {rtf:.3f}, {wall_rate:.0f} Hz'
-        if self.cfg.real_time and rtf < 0.9:
+        if self.cfg.real_time and rtf < 0.9 * self.cfg.real_time_pace:
             level = 'warn'
             message += ' (behind real time)'
         if self.holding:
