@@ -311,9 +311,11 @@ def test_wipe_session_runs_the_phases_in_order():
     assert ses.finished
     # A follower takes the phase from the owner.
     fol = WipeSession(parse_task(TASK), cfg, tool_length=0.1, owner=False)
-    fol.start(0.0, start, np.eye(3))
+    fol.start(0.0, start + 0.1, np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
     fol.apply_state(ses.state())
     assert fol.phase == DONE and fol.surface_z == ses.surface_z and fol.finished
+    # ... and its start and tool orientation, so both levels aim at the same targets.
+    assert fol.rotation == pytest.approx(ses.rotation) and fol.pos0 == pytest.approx(start)
     assert fol.regulator is None
 
 

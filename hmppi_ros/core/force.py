@@ -616,6 +616,7 @@ class WipeSession:
         return {'task': self.task.name, 'phase': int(self.phase),
                 'phase_name': PHASES[self.phase], 't_phase': self.t_phase, 't0': self.t0,
                 'pos0': self.pos0.tolist(), 'base0': self.base0.tolist(),
+                'rotation': self.rotation.tolist(), 'hover': self.hover.tolist(),
                 'surface_z': self.surface_z, 'finished': bool(self.finished),
                 'events': dict(self.events)}
 
@@ -631,6 +632,8 @@ class WipeSession:
             self.t0 = float(state['t0'])
             self.pos0 = np.asarray(state['pos0'], dtype=float)
             self.travel = float(np.linalg.norm(self.hover - self.pos0))
+            if state.get('rotation') is not None:
+                self.rotation = np.asarray(state['rotation'], dtype=float)
             if self.mobile and state.get('base0') is not None:
                 self.base0 = np.asarray(state['base0'], dtype=float)
                 self.base_yaw = float(self.base0[2])
@@ -941,7 +944,13 @@ class WipeController:
         rot = np.asarray(rotation, dtype=float)
         base = np.asarray(state.base, dtype=float) if ses.mobile else None
         if not ses.started:
-            ses.start(t, pos, rot, base)
+            # The tool heading from the base's (the world x axis on a fixed base), not from
+            # the hand, which may be mid-motion when a task arrives on the live stack (at the
+            # ready pose, where the lock-step runner starts, the two agree).
+            yaw = float(base[2]) if ses.mobile else 0.0
+            heading = np.array([[math.cos(yaw), -math.sin(yaw), 0.0],
+                                [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+            ses.start(t, pos, heading, base)
         tcp = pos + ses.tool_length * rot[:, 2]
         ses.update(t, pos, tcp, period)
         tau, _, _ = ses.torque(self.law, t, state.q, state.qd, command, rot, tcp,
