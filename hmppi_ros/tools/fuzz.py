@@ -958,8 +958,9 @@ def fuzz(probe, seconds, seed=0, rate=100.0, goal=None, goal_timeout=180.0, skip
     result.update(f.summary())
     result['counters'] = {n: {k: v for k, v in (probe.diag(n) or {}).items()
                               if isinstance(v, (int, float)) and not isinstance(v, bool)
-                              and any(w in k for w in ('rejected', 'dropped', 'ignored',
-                                                       'clipped', 'bad', 'jumps', 'hold'))}
+                              and any(w in k for w in ('rejected', 'refused', 'dropped',
+                                                       'ignored', 'clipped', 'bad', 'jumps',
+                                                       'hold', 'nonfinite'))}
                           for n in ('sim', 'planner', 'controller')}
     t = result['torques']
     result['ok'] = bool(not result['dead_after'] and reached and t['n'] > 0
