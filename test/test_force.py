@@ -356,3 +356,23 @@ def test_external_force_removes_the_tool_weight_in_any_orientation():
     # The table holds 10 N of it up: the sensor carries that much less, the tool feels +10 N.
     pressed = rot.T @ np.array([0.0, 0.0, -1.01 * 9.81 + 10.0])
     assert external_force(pressed, rot, 1.01) == pytest.approx([0.0, 0.0, 10.0])
+
+
+def test_a_touch_far_from_the_table_is_not_a_touch():
+    cfg = WipeConfig()
+    ses = WipeSession(parse_task(TASK), cfg, tool_length=0.1)
+    ses.start(0.0, np.array([0.45, -0.1, 0.4]), np.diag([1.0, -1.0, -1.0]))
+    ses.regulator.start_approach()
+
+    class Law:
+        def torque(self, *args, **kwargs):
+            return np.zeros(7)
+    cmd = type('Cmd', (), {'q_des': np.zeros(7), 'qd_des': np.zeros(7), 'qdd': np.zeros(7)})
+    # 5 N sensed with the tool 10 cm above the top: the hand's inertia, still approaching.
+    air = np.array([0.45, -0.1, 0.3])
+    ses.torque(Law(), 1.0, np.zeros(7), np.zeros(7), cmd, np.eye(3), air, 5.0, 0.005)
+    assert ses.regulator.mode == APPROACH
+    # The same reading at the top (within slow_gap) is the touch.
+    top = np.array([0.45, -0.1, 0.2 + cfg.slow_gap / 2])
+    ses.torque(Law(), 1.005, np.zeros(7), np.zeros(7), cmd, np.eye(3), top, 5.0, 0.005)
+    assert ses.regulator.mode == CONTACT

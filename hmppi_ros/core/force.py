@@ -130,16 +130,18 @@ class ForceRegulator:
         a = 1.0 if ramp <= 0 else min(1.0, max(0.0, (t - self.touch_time) / ramp))
         return self.touch_force + a * (self.setpoint - self.touch_force)
 
-    def update(self, t, f_meas, dt):
+    def update(self, t, f_meas, dt, touch_allowed=True):
         """Advance the mode machine and the PI by one command period.
 
         :param t: time, s
         :param f_meas: filtered sensed normal force on the tool, N (> 0: the surface pushes)
         :param dt: command period, s
+        :param touch_allowed: a touch may be sensed now (False: the tool is known to be clear
+            of the surface, so a reading above the threshold is the hand's inertia)
         :returns: ``(mode, f_cmd)``; ``f_cmd`` (N, pressing) is meaningful in contact only
         """
         cfg = self.cfg
-        if self.mode == APPROACH and f_meas >= cfg.touch_threshold:
+        if self.mode == APPROACH and f_meas >= cfg.touch_threshold and touch_allowed:
             self.mode = CONTACT
             self.touch_time = t
             self.touch_force = min(float(f_meas), self.setpoint)
@@ -778,7 +780,10 @@ class WipeSession:
         :param base_yaw: mobile: base heading (the law works in the arm base frame)
         :returns: ``(tau (n,), mode, f_cmd)``
         """
-        mode, f_cmd = self.regulator.update(t, f_sensed, dt)
+        # A touch counts only within slow_gap of the table top the task gives: on a starved
+        # live stack the hand's jerks read above touch_threshold in free air.
+        near = float(tcp[2]) - self.task.table.height <= self.cfg.slow_gap
+        mode, f_cmd = self.regulator.update(t, f_sensed, dt, touch_allowed=near)
         to_arm = _yaw_matrix_t(base_yaw) if self.mobile else np.eye(3)
         tau = law.torque(q, qd, command.q_des, command.qd_des, command.qdd, mode,
                          to_arm @ self.normal, f_cmd, approach_speed=self.approach_speed(tcp),
