@@ -52,12 +52,13 @@ hmppi_controller:
     horizon: 2                # H
     dt: 0.02                  # s
     temperature: 0.2          # lambda
-    max_acceleration: 10.0    # rad/s^2
+    # Impedance preset: stiff | medium | compliant (hand-guidable). stiff sets pd_bandwidth
+    # 30 rad/s, max_acceleration 30 rad/s^2, desired_blend 0.05 and desired_max_error 0.15 rad
+    # (docs/impedance.md). To choose those four yourself, set impedance: '' and list them.
+    impedance: stiff
     costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
     energy:
       path_weight: 200.0      # c_p, distance to the reference polyline
       progress_weight: 1.0    # c_q, phi = arc length to go (small: never outrun the planner)
       velocity_weight: 2.0    # ||qd - qd_ref||^2, damps the return after a push
       path_smoothing: 0.02    # rad, c_p quadratic within this distance of the path
-    desired_blend: 0.2        # beta: measured share of eq. 1's desired state (1: PD idles)
-    desired_max_error: 0.05   # rad, cap on |q_des - q|

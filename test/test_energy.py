@@ -279,19 +279,24 @@ def run_pybullet(ref, push_time, force, duration):
 
 def test_pybullet_closed_loop_recovers_from_a_push_and_reaches_the_end():
     # The plant is PyBullet (its own inertias, Coriolis, gravity), not the controller's
-    # integrator: a 15 N sideways push on the hand for 0.2 s at 0.5 s, mid-path.
+    # integrator: an 80 N sideways push on the hand for 0.2 s at 0.5 s, mid-path (the shipped
+    # stiff impedance gives only ~5 mrad under 15 N).
     ref = curved_reference()
-    log = run_pybullet(ref, push_time=0.5, force=(0.0, 15.0, 0.0), duration=3.0)
-    before = max(e for t, e, _ in log if t < 0.5 - 1e-9)
-    peak = max(e for t, e, _ in log if t > 0.5 - 1e-9)
-    rec, stay = recovery_time([(t, e, d, None) for t, e, d in log], 0.7, tol=0.01)
+    log = run_pybullet(ref, push_time=0.5, force=(0.0, 80.0, 0.0), duration=3.0)
+    t = np.array([x[0] for x in log])
+    e = np.array([x[1] for x in log])
+    before = e[t < 0.5 - 1e-9].max()
+    peak = e[t > 0.5 - 1e-9].max()
+    # Settled: the last command with the error above 10 mrad (it rings once before settling).
+    settled = t[e > 0.01].max()
     end_error = log[-1][2]
     print(f'\nPyBullet energy loop: tracking {before * 1e3:.2f} mrad, push peak '
-          f'{peak * 1e3:.1f} mrad, back within 10 mrad {rec:.3f} s after the push ended '
-          f'(then <= {stay * 1e3:.2f} mrad), final error to the end {end_error * 1e3:.2f} mrad')
+          f'{peak * 1e3:.1f} mrad, within 10 mrad for good {settled - 0.7:.3f} s after the push '
+          f'ended, final error to the end {end_error * 1e3:.2f} mrad')
     assert before < 0.005
     assert peak > 0.03, 'the push must move the arm off the path for the test to mean anything'
-    assert rec is not None and rec < 0.6 and stay < 0.01
+    assert settled - 0.7 < 0.5
+    assert e[t > 1.2].max() < 0.005
     assert end_error < 0.005, 'the controller must reach the end of the reference'
 
 

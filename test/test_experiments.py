@@ -266,7 +266,7 @@ def test_unreached_trial_has_no_holding_figure():
 
 
 def test_push_trial_recovers():
-    push = Push(time=0.3, force=[0.0, 0.0, -20.0], duration=0.2)
+    push = Push(time=0.3, force=[0.0, 0.0, -40.0], duration=0.2)
     rec = runner().run(near_goal(pushes=[push]), timeout=8.0, settle=0.1)
     m = rec.metrics()
     assert rec.push_windows == [(pytest.approx(0.3), pytest.approx(0.5))]

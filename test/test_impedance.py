@@ -32,6 +32,9 @@ def test_preset_contradicted_by_an_explicit_value_is_rejected():
     with pytest.raises(ConfigError, match='impedance "stiff" sets max_acceleration to 30.0, '
                                           'but max_acceleration is 12.0'):
         from_params(ControllerConfig, {'impedance': 'stiff', 'max_acceleration': 12.0})
+    # Another preset's value (a config written out under it) is no contradiction.
+    assert from_params(ControllerConfig, {'impedance': 'compliant',
+                                          'pd_bandwidth': 30.0}).pd_bandwidth == 8.0
     with pytest.raises(ConfigError, match='must be one of'):
         from_params(ControllerConfig, {'impedance': 'soft'})
 

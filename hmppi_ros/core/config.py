@@ -415,6 +415,11 @@ class PlannerConfig:
                           'goals faster here, 0.8 s look-ahead)', 's', lo=1e-4, hi=2.0)
     base_ratio: float = param(0.5, 'fraction of the horizon at dt', lo=0.0, hi=1.0)
     temperature: float = param(0.05, 'beta (= lambda of eq. 18), softmax temperature', lo=1e-9)
+    ess_target: float = param(0.0, 'adapt beta each step towards this effective sample size '
+                              '(0: fixed temperature; docs/motion.md)', lo=0.0)
+    ess_gain: float = param(0.5, 'beta *= (ess_target / ess)^ess_gain per step', lo=0.0, hi=2.0)
+    temperature_range: list = param([1e-3, 100.0], 'bounds of the adapted beta', length=2,
+                                    lo=1e-9)
     discount: float = param(0.98, 'gamma of eq. 19/27', lo=0.0, hi=1.0)
     step_size_mean: float = param(0.9, 'alpha_mu of eq. 25', lo=0.0, hi=1.0)
     step_size_cov: float = param(0.3, 'alpha_sigma of eq. 26', lo=0.0, hi=1.0)
@@ -581,8 +586,9 @@ def apply_impedance(cfg, source='<params>'):
     """Set the four settings of ``cfg.impedance``'s preset (:data:`IMPEDANCE`); no preset: none.
 
     A preset replaces its four settings; one of them also set to a value of its own (neither
-    the field's default nor the preset's) is a contradiction and raises :class:`ConfigError`
-    rather than being silently overridden.
+    the field's default nor any preset's, which a config written out under another preset
+    carries) is a contradiction and raises :class:`ConfigError` rather than being silently
+    overridden.
 
     :param cfg: a :class:`ControllerConfig`
     :param source: origin named in error messages
@@ -592,7 +598,7 @@ def apply_impedance(cfg, source='<params>'):
     defaults = {f.name: f.default for f in fields(cfg)}
     for key, value in IMPEDANCE[cfg.impedance].items():
         mine = getattr(cfg, key)
-        if mine not in (defaults[key], value):
+        if mine != defaults[key] and all(mine != p[key] for p in IMPEDANCE.values()):
             raise ConfigError(f'{source}: impedance "{cfg.impedance}" sets {key} to {value}, but '
                               f'{key} is {mine}: leave impedance empty to choose {key} yourself')
         setattr(cfg, key, value)
