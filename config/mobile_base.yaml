@@ -25,7 +25,8 @@ hmppi_planner:
     horizon: 20               # H
     goal_position: [2.0, 0.5, 0.6]            # m, world: outside the arm's reach at start
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
-    costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination]
+    costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination,
+            terminal_pose, straight_line, base_smoothness]
     max_dt: 0.2               # s, 1.3 s look-ahead: the base needs it to approach far goals
     noise_scales: [1.0, 0.3, 0.1]
     velocity:
@@ -37,6 +38,17 @@ hmppi_planner:
       reach: 0.75             # m
       base_effort_weight: 10.0
       arm_effort_weight: 0.5
+    # Motion-quality terms (docs/motion.md): off here; the fixed-base settings did not help
+    # the mobile goals in short trials (slower, or fewer reached).
+    terminal_pose:
+      enabled: false
+    straight_line:
+      enabled: false
+      weight: 100.0           # 1/m
+    base_smoothness:
+      enabled: false
+      axis_weights: [1.0, 1.0, 0.3]
+      yaw_rate_weight: 0.0
 
 hmppi_controller:
   ros__parameters:

@@ -54,7 +54,8 @@ class Plan:
         period ahead and the mean acceleration to it (single-level baseline)
     :param info: diagnostics: ``cost`` (best sampled discounted cost), ``mean_cost`` (that of
         the incoming mean), ``ess`` (effective sample size ``1 / sum w^2``), ``compute_ms``,
-        ``best_index``, ``shift_s``, ``base_parked``, ``cost_terms`` (each term's share of the
+        ``temperature`` (beta after this step's ESS adaptation), ``best_index``, ``shift_s``,
+        ``base_parked``, ``cost_terms`` (each term's share of the
         best sample's discounted cost, name -> float, summing to 1), ``nonfinite_samples``
         and ``nonfinite_resets`` (the core's guard)
     """
@@ -111,6 +112,11 @@ class StormPlanner(MPPI):
         self.park_radius = float(cfg.base_park_radius) if mobile else 0.0
         self.release_radius = max(float(cfg.base_release_radius), self.park_radius)
         self.park_rot = 2.0 * float(cfg.goal_orientation_tolerance)
+        # ESS-targeted temperature (ours, issue 17): 0 keeps beta fixed.
+        self.beta0 = self.beta
+        self.ess_target = float(cfg.ess_target)
+        self.ess_gain = float(cfg.ess_gain)
+        self.beta_lo, self.beta_hi = sorted(float(b) for b in cfg.temperature_range)
         self.state = None
         self.reset()
         self.set_goal(cfg.goal_position, cfg.goal_orientation)
@@ -123,6 +129,31 @@ class StormPlanner(MPPI):
         self.noise.reset()
         self._last_time = None
         self.parked = False
+        self.set_temperature(self.beta0 if hasattr(self, 'beta0') else self.beta)
+
+    def set_temperature(self, beta):
+        """Set the softmax temperature ``beta`` of eq. 27 (the core's scalar and 0-dim copy).
+
+        :param beta: temperature, > 0
+        """
+        self.beta = float(beta)
+        self._neg_beta.fill_(-self.beta)
+
+    def _adapt_temperature(self, ess):
+        """Move ``beta`` towards the ESS target: ``beta *= (target / ess)^gain``, bounded.
+
+        A step whose ESS is below the target (a few samples dominate) raises the temperature
+        for the next one, a flat one lowers it; the factor per step is limited to 0.5..2 and
+        ``beta`` to ``temperature_range``. Far from the goal the costs spread widely and beta
+        grows (a smooth average of many samples); near it they spread little and beta
+        shrinks, so the fine convergence stays sharp.
+
+        :param ess: this step's effective sample size
+        """
+        if ess <= 0.0:
+            return
+        f = min(max((self.ess_target / ess) ** self.ess_gain, 0.5), 2.0)
+        self.set_temperature(min(max(self.beta * f, self.beta_lo), self.beta_hi))
 
     def reset_warm_start(self):
         """Zero the mean and the previous best; restore the initial std (core hook)."""
@@ -233,6 +264,8 @@ class StormPlanner(MPPI):
             actions[self.n_joints:] = 0.0
         costs, _ = self.rollout_costs(actions)
         up = self.update(actions, costs)
+        if self.ess_target > 0.0:
+            self._adapt_temperature(up.ess)
         if up.reset:
             best, cost, mean_cost, shares = 0, up.min_cost, float(up.total[0]), {}
         else:
@@ -246,6 +279,7 @@ class StormPlanner(MPPI):
             'cost': cost,
             'mean_cost': mean_cost,
             'ess': up.ess,
+            'temperature': self.beta,
             'best_index': best,
             'shift_s': elapsed,
             'base_parked': self.parked,

@@ -10,7 +10,9 @@ is imported (so a name means the same class whatever imports first):
   ``equilibrium`` (eq. 22);
 - :mod:`.limits`: ``joint_limits``, ``velocity``, ``stop``;
 - :mod:`.mobile`: ``base_goal`` (eq. 23), ``coordination`` (mobile only);
-- :mod:`.energy`: ``energy`` (eq. 28-31, the controller's potential field).
+- :mod:`.energy`: ``energy`` (eq. 28-31, the controller's potential field);
+- :mod:`.motion`: ``terminal_pose`` (eq. 19's terminal cost), ``straight_line``,
+  ``base_smoothness`` (motion quality, issue 17; ``docs/motion.md``).
 
 Users add a term with :func:`register_cost` (a new, unused name) and list it under ``costs``.
 """
@@ -20,9 +22,11 @@ from .base import (COST_TERMS, CostContext, CostManager, CostTerm, Rollout, buil
 from .energy import EnergyCost
 from .limits import JointLimitCost, StopCost, VelocityCost
 from .mobile import BaseGoalCost, CoordinationCost
+from .motion import BaseSmoothnessCost, StraightLineCost, TerminalPoseCost
 from .task import EquilibriumCost, PoseCost, TaskPoseCost
 
-__all__ = ['BaseGoalCost', 'build_costs', 'COST_TERMS', 'CoordinationCost', 'CostContext',
-           'CostManager', 'CostTerm', 'EnergyCost', 'EquilibriumCost', 'JointLimitCost',
-           'PoseCost', 'register_cost', 'Rollout', 'StopCost', 'TaskPoseCost', 'total_cost',
+__all__ = ['BaseGoalCost', 'BaseSmoothnessCost', 'build_costs', 'COST_TERMS',
+           'CoordinationCost', 'CostContext', 'CostManager', 'CostTerm', 'EnergyCost',
+           'EquilibriumCost', 'JointLimitCost', 'PoseCost', 'register_cost', 'Rollout',
+           'StopCost', 'StraightLineCost', 'TaskPoseCost', 'TerminalPoseCost', 'total_cost',
            'VelocityCost']
