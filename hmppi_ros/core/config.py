@@ -314,6 +314,13 @@ class WipeConfig:
     desired_blend: float = param(0.05, 'controller desired_blend while a task runs (holds the '
                                  'hand on the motion against sliding friction)', lo=0.0,
                                  hi=1.0)
+    planner_temperature: float = param(0.05, 'planner beta while a task runs (the wipe was '
+                                       'tuned at the near-greedy 0.05; the fixed config\'s 3.0 '
+                                       'for reaching doubled the path error); 0 keeps the '
+                                       'planner\'s', lo=0.0)
+    planner_noise_std: float = param(0.6, 'planner acceleration noise std on every joint while '
+                                     'a task runs (tuned with 0.6); 0 keeps the planner\'s',
+                                     'rad/s^2', lo=0.0)
     base_mode: str = param('carriage', 'mobile: carriage (the base follows a schedule from '
                            'the task) or planner (BaseServo on the planner base reference)',
                            choices=('carriage', 'planner'))
@@ -498,11 +505,11 @@ class PlannerConfig:
 #: (rad/s^2: how hard the controller may pull back), ``desired_blend`` beta (how much of the
 #: measured state eq. 1's desired state takes each step: a large beta lets a push move the
 #: desired state along, i.e. gives way) and ``desired_max_error`` (rad, the cap on
-#: ``|q_des - q|``). Measured in lock-step on goals/postures_push40N.yaml (40 N x 0.2 s down
-#: at rest, three stretched postures): max deviation after the push 0.5-0.6 cm (stiff),
-#: 2.5-3.5 cm (medium, the first round's settings), 4.9-6.1 cm (compliant); docs/impedance.md.
+#: ``|q_des - q|``). ``stiff`` keeps w = 20: w = 30 held pushes to 0.5 cm instead of ~0.9 cm
+#: but, like w = 40 on the iiwa (config/iiwa.yaml), is stable only for shorter zero-order holds
+#: than a starved controller leaves. Measured in lock-step: docs/impedance.md.
 IMPEDANCE = {
-    'stiff': {'pd_bandwidth': 30.0, 'max_acceleration': 30.0, 'desired_blend': 0.05,
+    'stiff': {'pd_bandwidth': 20.0, 'max_acceleration': 30.0, 'desired_blend': 0.05,
               'desired_max_error': 0.15},
     'medium': {'pd_bandwidth': 20.0, 'max_acceleration': 10.0, 'desired_blend': 0.2,
                'desired_max_error': 0.05},

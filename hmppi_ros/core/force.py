@@ -995,6 +995,10 @@ def apply_task_settings(planner_cfg, ctrl_cfg, overrides=None):
         mobile = load_robot(planner_cfg.robot).mobile
         if 'costs' not in po:
             planner_cfg.costs = list(w.costs)
+        if w.planner_temperature > 0 and 'temperature' not in po:
+            planner_cfg.temperature = float(w.planner_temperature)
+        if w.planner_noise_std > 0 and 'noise_std' not in po:
+            planner_cfg.noise_std = [float(w.planner_noise_std)] * len(planner_cfg.noise_std)
         planner_cfg.base_park_radius = 0.0      # the base travels with the stroke
         if mobile and 'base_noise_std' not in po:
             planner_cfg.base_noise_std = ([0.0, 0.0, 0.0] if w.base_mode == 'carriage'
