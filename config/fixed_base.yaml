@@ -66,7 +66,7 @@ hmppi_controller:
     dt: 0.02                  # s
     temperature: 0.2          # lambda
     # Impedance preset: stiff | medium | compliant (hand-guidable). stiff sets pd_bandwidth
-    # 30 rad/s, max_acceleration 30 rad/s^2, desired_blend 0.05 and desired_max_error 0.15 rad
+    # 20 rad/s, max_acceleration 30 rad/s^2, desired_blend 0.05 and desired_max_error 0.15 rad
     # (docs/impedance.md). To choose those four yourself, set impedance: '' and list them.
     impedance: stiff
     costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal

@@ -279,8 +279,8 @@ def run_pybullet(ref, push_time, force, duration):
 
 def test_pybullet_closed_loop_recovers_from_a_push_and_reaches_the_end():
     # The plant is PyBullet (its own inertias, Coriolis, gravity), not the controller's
-    # integrator: an 80 N sideways push on the hand for 0.2 s at 0.5 s, mid-path (the shipped
-    # stiff impedance gives only ~5 mrad under 15 N).
+    # integrator: an 80 N sideways push on the hand for 0.2 s at 0.5 s, mid-path (strong
+    # enough to move the shipped stiff impedance well off the path: 151 mrad peak).
     ref = curved_reference()
     log = run_pybullet(ref, push_time=0.5, force=(0.0, 80.0, 0.0), duration=3.0)
     t = np.array([x[0] for x in log])

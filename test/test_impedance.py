@@ -16,7 +16,7 @@ from hmppi_ros.core.description import load_robot
 def test_preset_sets_its_four_settings_and_survives_a_round_trip():
     c = from_params(ControllerConfig, {'impedance': 'stiff'})
     assert (c.pd_bandwidth, c.max_acceleration, c.desired_blend, c.desired_max_error) == \
-        (30.0, 30.0, 0.05, 0.15)
+        (20.0, 30.0, 0.05, 0.15)
     again = from_params(ControllerConfig, to_params(c))
     assert again.max_acceleration == 30.0 and again.impedance == 'stiff'
     # No preset: the four as given (the medium preset is the first round's defaults).
@@ -34,7 +34,7 @@ def test_preset_contradicted_by_an_explicit_value_is_rejected():
         from_params(ControllerConfig, {'impedance': 'stiff', 'max_acceleration': 12.0})
     # Another preset's value (a config written out under it) is no contradiction.
     assert from_params(ControllerConfig, {'impedance': 'compliant',
-                                          'pd_bandwidth': 30.0}).pd_bandwidth == 8.0
+                                          'pd_bandwidth': 20.0}).pd_bandwidth == 8.0
     with pytest.raises(ConfigError, match='must be one of'):
         from_params(ControllerConfig, {'impedance': 'soft'})
 
