@@ -302,7 +302,11 @@ class WipeConfig:
                                    'hover', 'm', lo=0.0)
     hover_speed: float = param(0.02, 'hand speed below which the hover counts as settled',
                                'm/s', lo=0.0)
-    hover_timeout: float = param(8.0, 'longest hover', 's', lo=0.0)
+    hover_timeout: float = param(8.0, 'longest hover, if the hand is within hover_reach of '
+                                 'the hover point by then', 's', lo=0.0)
+    hover_reach: float = param(0.05, 'after hover_timeout the descent starts only this close '
+                               'to the hover point (a starved live stack may still be far)',
+                               'm', lo=0.0)
     settle_time: float = param(0.5, 'hold at the path start after the touch', 's', lo=0.0)
     end_hold: float = param(0.3, 'hold at the path end before the task ends', 's', lo=0.0)
     end_tolerance: float = param(0.005, 'the task ends once the tool centre is this close to '

@@ -587,10 +587,11 @@ class WipeSession:
         self.prev_pos = pos.copy()
         ph = self.phase
         if ph == HOVER:
-            near = np.linalg.norm(pos - self.hover) < cfg.hover_tolerance
+            dist = float(np.linalg.norm(pos - self.hover))
+            near = dist < cfg.hover_tolerance
             arrived = cfg.travel_speed * (t - self.t0) >= self.travel
             if arrived and ((near and vel < cfg.hover_speed)
-                            or t - self.t0 >= cfg.hover_timeout):
+                            or (t - self.t0 >= cfg.hover_timeout and dist <= cfg.hover_reach)):
                 self._enter(DESCEND, t, 'hover_end')
                 if self.regulator is not None:
                     self.regulator.start_approach()
