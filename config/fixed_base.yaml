@@ -36,11 +36,11 @@ hmppi_planner:
     costs: [pose, equilibrium, joint_limits, stop, velocity, terminal_pose, straight_line]
     noise_scales: [1.0, 0.3, 0.1]   # std groups of the Halton-knot library: explore + refine
     # Motion quality (docs/motion.md, issue 17): a terminal pose cost (eq. 19), the hand held
-    # near the straight start-goal segment, a softer update (beta 3 instead of 0.05) with
-    # wider noise so it still moves fast: median path ratio 1.77 -> 1.04, time to goal
-    # 3.27 -> 1.93 s, RMS jerk 9.2 -> 4.4 rad/s^3 on the built-in goals.
-    temperature: 3.0          # beta of eq. 27
-    noise_std: [1.2, 1.2, 1.2, 1.2, 1.2, 1.2, 1.2]   # rad/s^2
+    # near the straight start-goal segment and a softer update (beta 1 instead of 0.05):
+    # lock-step, built-in goals, median path ratio 1.57 -> 1.04, time to goal 2.34 -> 1.90 s,
+    # RMS jerk 9.4 -> 7.5 rad/s^3. (beta 3 with noise std 1.2 halves the jerk in lock-step
+    # but failed 0/3 over the loaded ROS stack.)
+    temperature: 1.0          # beta of eq. 27
     terminal_pose:
       enabled: true
       position_weight: 100.0  # 1/m, on the last horizon step
