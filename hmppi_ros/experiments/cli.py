@@ -14,6 +14,7 @@ import argparse
 import shlex
 import sys
 
+from .lockstep import parse_overrides  # noqa: F401 (hmppi_ros.experiments.cli API)
 from .scenarios import EXPERIMENTS, MODES_ALL
 
 
@@ -52,24 +53,6 @@ def build_parser(prog='hmppi experiment'):
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='config override, e.g. hmppi_planner.rate=20 (YAML value); repeatable')
     return p
-
-
-def parse_overrides(items):
-    """Turn ``node.param=value`` strings into ``{node: {param: value}}``.
-
-    :param items: list of strings
-    :raises ValueError: on a malformed item
-    """
-    import yaml
-    out = {}
-    for item in items:
-        key, sep, value = item.partition('=')
-        node, dot, param = key.partition('.')
-        if not sep or not dot or not param:
-            raise ValueError(f'--set {item!r}: expected NODE.PARAM=VALUE, e.g. '
-                             'hmppi_planner.rate=20')
-        out.setdefault(node, {})[param] = yaml.safe_load(value)
-    return out
 
 
 def main(argv=None):

@@ -50,6 +50,24 @@ def merge_params(base, override):
     return out
 
 
+def parse_overrides(items):
+    """Turn ``node.param=value`` strings into ``{node: {param: value}}``.
+
+    :param items: list of strings
+    :raises ValueError: on a malformed item
+    """
+    import yaml
+    out = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        node, dot, param = key.partition('.')
+        if not sep or not dot or not param:
+            raise ValueError(f'--set {item!r}: expected NODE.PARAM=VALUE, e.g. '
+                             'hmppi_planner.rate=20')
+        out.setdefault(node, {})[param] = yaml.safe_load(value)
+    return out
+
+
 def load_configs(config='fixed', overrides=None):
     """Load the sim, planner and controller configs from one file, with validated overrides.
 

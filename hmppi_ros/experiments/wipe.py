@@ -563,7 +563,7 @@ def main(argv=None):
     :param argv: arguments after ``wipe``
     """
     from ..core.config import ConfigError
-    from .cli import parse_overrides
+    from .lockstep import parse_overrides
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:

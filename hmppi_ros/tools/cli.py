@@ -17,7 +17,9 @@ import os
 import sys
 import time
 
-EXIT_OK, EXIT_FAIL, EXIT_TIMEOUT, EXIT_CRASH = 0, 1, 2, 3
+from .common import (_domain_hint, absolute, EXIT_CRASH, EXIT_FAIL, EXIT_OK,  # noqa: F401
+                     EXIT_TIMEOUT, message_class, rpy_quat, status_line)
+
 OWN_TOPICS = {'/rosout', '/parameter_events'}
 
 
@@ -55,35 +57,6 @@ def to_yaml(msg, field=None):
     if not isinstance(data, (dict, list)):
         return f'{data}\n'
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=99)
-
-
-def message_class(type_name):
-    """Import a message class from ``pkg/msg/Name`` (or ``pkg/Name``).
-
-    :param type_name: ROS type string
-    """
-    parts = type_name.split('/')
-    if len(parts) == 2:
-        parts = [parts[0], 'msg', parts[1]]
-    pkg, kind, name = parts
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-
-
-def absolute(topic):
-    """Return the absolute topic name (``joint_states`` -> ``/joint_states``).
-
-    :param topic: relative or absolute name
-    """
-    return topic if topic.startswith('/') else '/' + topic
-
-
-def rpy_quat(rpy):
-    """Return the xyzw quaternion of a roll, pitch, yaw triple (rad).
-
-    :param rpy: three angles
-    """
-    from ..core.rotations import rpy_to_quat
-    return rpy_to_quat(*rpy)
 
 
 # --------------------------------------------------------------------------------------------
@@ -157,12 +130,6 @@ class Session:
         """Destroy the node and shut the context down."""
         self.node.destroy_node()
         self.rclpy.try_shutdown()
-
-
-def _domain_hint():
-    return (f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0 (unset)")}, '
-            f'ROS_AUTOMATIC_DISCOVERY_RANGE='
-            f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "(unset)")}')
 
 
 def _find_topic(s, topic, timeout):
@@ -445,35 +412,6 @@ def _pid_alive(pid):
             return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:
         return True
-
-
-def _fmt(v, spec, unit=''):
-    return '-' if not isinstance(v, (int, float)) or isinstance(v, bool) \
-        else f'{v:{spec}}{unit}'
-
-
-def status_line(diag):
-    """Format the one-line status from the latest ``{status name: values}``.
-
-    :param diag: merged :func:`hmppi_ros.msgs.diagnostics_dict` output
-    """
-    sim = next((v for k, v in diag.items() if k.startswith('hmppi_sim')), {})
-    plan = next((v for k, v in diag.items() if k.startswith('hmppi_planner')), {})
-    ctrl = next((v for k, v in diag.items() if k.startswith('hmppi_controller')), {})
-    reached = plan.get('goal_reached')
-    parts = [
-        f't {_fmt(sim.get("sim_time_s"), ".1f", " s")}',
-        f'EE err {_fmt(plan.get("position_error_m"), ".4f", " m")} '
-        f'{_fmt(plan.get("orientation_error_rad"), ".3f", " rad")}',
-        f'sim RTF {_fmt(sim.get("real_time_factor"), ".2f")} '
-        f'{_fmt(sim.get("step_rate_hz"), ".0f", " Hz")}',
-        f'ctrl {_fmt(ctrl.get("rate_hz"), ".0f", " Hz")} '
-        f'{_fmt(ctrl.get("compute_ms_p50"), ".1f", " ms")}',
-        f'plan {_fmt(plan.get("rate_hz"), ".1f", " Hz")} '
-        f'{_fmt(plan.get("compute_ms_p50"), ".0f", " ms")}',
-        'goal ' + ('reached' if reached is True else '-' if reached is None else 'pending'),
-    ]
-    return ' | '.join(parts)
 
 
 def cmd_status(args):

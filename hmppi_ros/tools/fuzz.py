@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from . import faults
+from ..stack import inspect as stack_inspect
 from ..core.config import load_config
 
 #: label of a ``layout.dim`` entry on every torque message the fuzzer sends
@@ -832,7 +832,7 @@ class Fuzz:
 
     def clear_wrenches(self):
         """Publish a zero wrench on every link the sim logged as holding one."""
-        log_events = faults.log_events
+        log_events = stack_inspect.log_events
         wrench_topics = [name for kind, _, name, cls in self.targets
                          if kind == 'topic' and hasattr(cls(), 'wrench')]
         held = set()
@@ -981,7 +981,7 @@ def goal_after(robot, params_file, hand):
     """
     cfg = load_config(params_file, 'hmppi_planner')
     configured = (np.asarray(cfg.goal_position, float), np.asarray(cfg.goal_orientation, float))
-    ready = faults.hand_pose(robot, robot.ready_q)
+    ready = stack_inspect.hand_pose(robot, robot.ready_q)
     hand = np.asarray(hand, float)
     if np.linalg.norm(configured[0] - hand) >= np.linalg.norm(ready[0] - hand):
         return configured

@@ -21,7 +21,7 @@ import signal
 import sys
 import time
 
-from . import cli
+from . import common
 from ..ros.mcap import (field_types, McapSink, message_definition, msg_file,  # noqa: F401
                         read_counts, split_type)
 
@@ -43,7 +43,7 @@ class Recorder:
         self.rclpy = rclpy
         self.bn = bn
         self.sink = sink
-        self.wanted = [cli.absolute(t) for t in topics]
+        self.wanted = [common.absolute(t) for t in topics]
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f'hmppi_record_{os.getpid()}',
                                       start_parameter_services=False)
@@ -81,7 +81,7 @@ class Recorder:
                 self.skipped[topic] = f'several types {types}'
                 continue
             try:
-                cls = cli.message_class(types[0])
+                cls = common.message_class(types[0])
                 self.sink.channel(topic, types[0])
             except (ImportError, AttributeError, ValueError, OSError) as exc:
                 self.skipped[topic] = str(exc)
@@ -137,15 +137,15 @@ def main(argv=None):
     out = Path(args.out)
     if out.exists() and not args.force:
         print(f'hmppi record: {out} exists (use --force to overwrite)', file=sys.stderr)
-        return cli.EXIT_FAIL
+        return common.EXIT_FAIL
     if args.duration is not None and not args.duration > 0.0:
         print('hmppi record: --duration must be positive', file=sys.stderr)
-        return cli.EXIT_FAIL
+        return common.EXIT_FAIL
     sink = McapSink(out)
     rec = Recorder(sink, args.topics)
     rec.bn.install_signal_handlers()
     try:
-        print(f'[record] writing {out} ({cli._domain_hint()})'
+        print(f'[record] writing {out} ({common._domain_hint()})'
               + (f' for {args.duration:g} s' if args.duration else '; Ctrl-C to stop'),
               flush=True)
         took = rec.run(args.duration)
@@ -160,8 +160,8 @@ def main(argv=None):
           f'-> {out}')
     if missing:
         print(f'[record] never seen: {" ".join(missing)}', file=sys.stderr)
-        return cli.EXIT_TIMEOUT
-    return cli.EXIT_OK
+        return common.EXIT_TIMEOUT
+    return common.EXIT_OK
 
 
 if __name__ == '__main__':

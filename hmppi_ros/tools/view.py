@@ -42,7 +42,7 @@ import time
 import numpy as np
 import yaml
 
-from . import cli
+from . import common
 
 DEFAULT_PORT = 8080
 DEFAULT_RATE_HZ = 30.0
@@ -545,7 +545,7 @@ class SceneView:
 
     def _send_goal(self):
         pos = [float(v) for v in self.in_goal.value]
-        quat = cli.rpy_quat([float(v) for v in self.in_rpy.value])
+        quat = common.rpy_quat([float(v) for v in self.in_rpy.value])
         msg = self.actions.send_goal(pos, quat)
         self.goal.position = pos
         self.goal.wxyz = quat_xyzw_to_wxyz(quat)
@@ -728,7 +728,7 @@ class SceneView:
             line.visible = on and seg.shape[0] > 0
 
     def _draw_status(self, diag):
-        line = cli.status_line(diag)
+        line = common.status_line(diag)
         if self.robot_error:
             line += ' | ' + self.robot_error
         if self.ft_text:
@@ -781,11 +781,11 @@ class LiveSource:
                 continue  # we publish goals; other senders show through /diagnostics
             qos = viz.QOS_LATCHED if key == 'description' else newest
             self.subs[key] = self.node.create_subscription(
-                cli.message_class(type_name), topic, lambda _m: None, qos)
+                common.message_class(type_name), topic, lambda _m: None, qos)
         self.diag_sub = self.node.create_subscription(
-            cli.message_class(DIAGNOSTICS[1]), DIAGNOSTICS[0], lambda _m: None,
+            common.message_class(DIAGNOSTICS[1]), DIAGNOSTICS[0], lambda _m: None,
             bn.QOS_RELIABLE)
-        self.goal_pub = self.node.create_publisher(cli.message_class(TOPICS['goal'][1]),
+        self.goal_pub = self.node.create_publisher(common.message_class(TOPICS['goal'][1]),
                                                    TOPICS['goal'][0], bn.QOS_RELIABLE)
         self.diag = {}
         self.lock = threading.Lock()
@@ -892,12 +892,12 @@ class ReplaySource:
                     continue
                 if key == 'diagnostics':
                     if diag[2] is None:
-                        diag = (diag[0], diag[1], cli.message_class(schema.name))
+                        diag = (diag[0], diag[1], common.message_class(schema.name))
                     diag[0].append(message.log_time)
                     diag[1].append(message.data)
                     continue
                 if key not in self.streams:
-                    self.streams[key] = ([], [], cli.message_class(schema.name))
+                    self.streams[key] = ([], [], common.message_class(schema.name))
                 s = self.streams[key]
                 s[0].append(message.log_time)
                 s[1].append(message.data)
@@ -1020,20 +1020,20 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     if args.rate <= 0.0 or not math.isfinite(args.rate):
         print('hmppi view: --rate must be positive', file=sys.stderr)
-        return cli.EXIT_FAIL
+        return common.EXIT_FAIL
     shapes = []
     if args.world:
         try:
             shapes = world_shapes(yaml.safe_load(Path(args.world).read_text()))
         except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError) as exc:
             print(f'hmppi view: --world {args.world}: {exc}', file=sys.stderr)
-            return cli.EXIT_FAIL
+            return common.EXIT_FAIL
     try:
         source = ReplaySource(args.replay, args.speed, not args.no_loop) if args.replay \
             else LiveSource()
     except (OSError, ValueError) as exc:
         print(f'hmppi view: {exc}', file=sys.stderr)
-        return cli.EXIT_FAIL
+        return common.EXIT_FAIL
     stopping = threading.Event()
     old = {sig: signal.signal(sig, lambda *_: stopping.set())
            for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -1066,7 +1066,7 @@ def main(argv=None):
         source.close()
         for sig, handler in old.items():
             signal.signal(sig, handler)
-    return cli.EXIT_OK
+    return common.EXIT_OK
 
 
 if __name__ == '__main__':
