@@ -65,10 +65,12 @@ hmppi_controller:
     horizon: 2                # H
     dt: 0.02                  # s
     temperature: 0.2          # lambda
-    # Impedance preset: stiff | medium | compliant (hand-guidable). stiff sets pd_bandwidth
-    # 20 rad/s, max_acceleration 30 rad/s^2, desired_blend 0.05 and desired_max_error 0.15 rad
-    # (docs/impedance.md). To choose those four yourself, set impedance: '' and list them.
-    impedance: stiff
+    # Impedance preset: stiff | medium | compliant (hand-guidable), docs/impedance.md. medium:
+    # pd_bandwidth 20 rad/s, max_acceleration 10 rad/s^2, desired_blend 0.2, desired_max_error
+    # 0.05 rad. stiff holds pushes 3-5x closer in lock-step but gave 22 cm and a fall over ROS
+    # on a 2-core machine where medium gave 6-8 cm, so it is not the default yet. To choose the
+    # four yourself, set impedance: '' and list them.
+    impedance: medium
     costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
     energy:
       path_weight: 200.0      # c_p, distance to the reference polyline

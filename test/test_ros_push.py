@@ -21,10 +21,9 @@ from hmppi_ros.core.description import load_robot
 from hmppi_ros.ros import msgs
 
 pytestmark = pytest.mark.ros
-# N, world frame, straight down: large enough that the deflection the shipped stiff impedance
-# allows (6.5 mm under 60 N over ROS) stands clear of the trend's
-# error, within the sim's max_push_force (200 N).
-PUSH_FORCE = [0.0, 0.0, -100.0]
+# N, world frame, straight down: twice the shipped default, so the deflection the controller
+# allows (about 4 cm in the lock-step runner) stands clear of the trend's error.
+PUSH_FORCE = [0.0, 0.0, -60.0]
 PUSH_DURATION = 0.2              # s
 
 
