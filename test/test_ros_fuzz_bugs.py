@@ -134,6 +134,7 @@ def test_bad_set_parameters_are_refused_and_no_node_dies(start_stack):
     # All but the string for use_sim_time (rclpy refuses a wrong type for a typed parameter
     # itself), each as set and as set-atomically, and the invalid type of the mixed batch.
     assert probe.diag('planner')['refused_parameter_sets'] >= 2 * (n_cases - 1) + 1
+    assert probe.diag('controller')['refused_parameter_sets'] >= 2 * (n_cases - 1) + 1
     lines = faults.log_events(s, 'controller', 'refused set_parameters')
     assert lines and 'invalid type' in lines[0][1], lines
     assert not s.dead()

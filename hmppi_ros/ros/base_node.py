@@ -166,6 +166,19 @@ def harden(node):
     return guards
 
 
+def guard_values(node):
+    """The ``/diagnostics`` values of a node's :class:`InputGuards` (none before :func:`harden`).
+
+    :param node: an rclpy node
+    :returns: ``{'refused_parameter_sets': n, 'dropped_clocks': n}`` or ``{}``
+    """
+    guards = getattr(node, 'input_guards', None)
+    if guards is None:
+        return {}
+    return {'refused_parameter_sets': guards.refused_parameters,
+            'dropped_clocks': guards.dropped_clocks}
+
+
 def guard_parameter_services(node, guards):
     """Check the value types of parameter set requests before rclpy converts them.
 

@@ -386,6 +386,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         for k in ('nonfinite_resets', 'nonfinite_samples'):  # the MPPI core's guard
             if k in self.last_info:
                 values[k] = int(self.last_info[k])
+        values.update(bn.guard_values(self))
         level, message = 'ok', 'tracking'
         if self.holding:
             level = 'warn'

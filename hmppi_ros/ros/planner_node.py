@@ -481,10 +481,7 @@ class PlannerNode(bn.OrderedInputs, Node):
             'mode': self.cfg.mode,
             'skipped_cycles': self.skipped,
         }
-        guards = getattr(self, 'input_guards', None)  # set by base_node.harden
-        if guards is not None:
-            values['refused_parameter_sets'] = guards.refused_parameters
-            values['dropped_clocks'] = guards.dropped_clocks
+        values.update(bn.guard_values(self))
         if self.win.samples:
             a = np.asarray(self.win.samples)
             values['compute_ms_p50'] = float(np.median(a))
