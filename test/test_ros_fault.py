@@ -41,7 +41,10 @@ def test_controller_then_planner_killed_mid_motion(probe):
     assert f['restart_to_commands_s'] > 0.0 and f['restart_to_tracking_s'] > 0.0
 
     # Away from the default goal, so that the restarted planner has a way to go back.
-    g = faults.kill_planner(probe, goal=READY_HAND)
+    # The controller first finishes the last reference (up to its end), then holds: the 2 s
+    # window starts 1.5 s after it logs the hold (0.5 s left 1.2-1.6 cm of the reference's tail
+    # in the window once reaching got faster, docs/motion.md).
+    g = faults.kill_planner(probe, goal=READY_HAND, settle_s=1.5)
     print('planner killed:', g)
     assert g['drift_m'] < 0.01, g       # < 1 cm over 2 s while the planner is down
     assert g['controller_diag_level'] == 1 and 'holding' in g['controller_diag_message']
