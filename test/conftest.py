@@ -60,14 +60,18 @@ def type_name(cls):
 
 
 def merged_diagnostics(arrays):
-    """Return ``{status name: values}`` over recorded DiagnosticArrays, newest winning.
+    """Return ``{status name: values}`` over recorded DiagnosticArrays, newest winning per key.
+
+    Per key, not per status: a node's last report (e.g. sent while it shuts down, its compute
+    window empty) does not hide the figures of the reports before it.
 
     :param arrays: ``diagnostic_msgs/DiagnosticArray`` messages, oldest first
     """
     from hmppi_ros.ros import msgs
     out = {}
     for a in arrays:
-        out.update(msgs.diagnostics_dict(a))
+        for name, values in msgs.diagnostics_dict(a).items():
+            out.setdefault(name, {}).update(values)
     return out
 
 
