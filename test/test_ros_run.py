@@ -66,13 +66,17 @@ def check_diagnostics(diag, controller=True):
     for key in ('real_time_factor', 'step_rate_hz', 'step_compute_ms_p50', 'sched_fifo'):
         assert key in sim, key
     plan = diag['hmppi_planner: planning']
-    for key in ('rate_hz', 'compute_ms_p50', 'compute_ms_max', 'position_error_m',
-                'orientation_error_rad', 'goal_reached'):
+    # Compute figures exist once a node has run a cycle in its 1 s window: a report with rate 0
+    # (the first, before any plan, when the stack reached its goal within a second or two of
+    # the observer's first sample) has nothing to time.
+    for key in ('rate_hz', 'position_error_m', 'orientation_error_rad', 'goal_reached') + (
+            ('compute_ms_p50', 'compute_ms_max') if plan.get('rate_hz') else ()):
         assert key in plan, key
     assert isinstance(plan['goal_reached'], bool)
     if controller:
         ctrl = diag['hmppi_controller: control']
-        for key in ('rate_hz', 'compute_ms_p50', 'latency_ms_p50', 'latency_ms_p99'):
+        for key in ('rate_hz',) + (('compute_ms_p50', 'latency_ms_p50', 'latency_ms_p99')
+                                   if ctrl.get('rate_hz') else ()):
             assert key in ctrl, key
 
 
