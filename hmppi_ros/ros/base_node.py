@@ -166,6 +166,18 @@ def harden(node):
     return guards
 
 
+def mppi_values(info):
+    """The ``/diagnostics`` values of an MPPI step's ``info``: cost, ESS, the non-finite guard.
+
+    :param info: the info dict of a planner plan or a controller command
+    :returns: ``cost`` and ``ess`` (float), ``nonfinite_resets`` (so far) and
+        ``nonfinite_samples`` (the last cycle's; int), those present
+    """
+    out = {k: float(info[k]) for k in ('cost', 'ess') if k in info}
+    out.update({k: int(info[k]) for k in ('nonfinite_resets', 'nonfinite_samples') if k in info})
+    return out
+
+
 def guard_values(node):
     """The ``/diagnostics`` values of a node's :class:`InputGuards` (none before :func:`harden`).
 

@@ -29,9 +29,8 @@ local), which the planner follows and ``hmppi task --wait`` reads. An empty ``wi
 cancels the task.
 """
 
-import time
-
 import json
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, WrenchStamped
@@ -380,12 +379,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         values.update(self.win.stats('compute_ms'))
         values.update(self.win_latency.stats('latency_ms'))
         values.update(self.win_age.stats('state_age_ms'))
-        for k in ('cost', 'ess'):
-            if k in self.last_info:
-                values[k] = float(self.last_info[k])
-        for k in ('nonfinite_resets', 'nonfinite_samples'):  # the MPPI core's guard
-            if k in self.last_info:
-                values[k] = int(self.last_info[k])
+        values.update(bn.mppi_values(self.last_info))
         values.update(bn.guard_values(self))
         level, message = 'ok', 'tracking'
         if self.holding:

@@ -487,13 +487,7 @@ class PlannerNode(bn.OrderedInputs, Node):
             values['compute_ms_p50'] = float(np.median(a))
             values['compute_ms_max'] = float(a.max())
         if self.last_plan is not None:
-            for k in ('cost', 'ess'):
-                if k in self.last_plan.info:
-                    values[k] = float(self.last_plan.info[k])
-            # The MPPI core's non-finite guard: resets so far, bad samples in the last cycle.
-            for k in ('nonfinite_resets', 'nonfinite_samples'):
-                if k in self.last_plan.info:
-                    values[k] = int(self.last_plan.info[k])
+            values.update(bn.mppi_values(self.last_plan.info))
             values.update(viz.cost_share_values(self.last_plan.info.get('cost_terms')))
         level, message = 'ok', 'goal reached' if tr.reached else 'moving to the goal'
         if not self.reach.reachable:
