@@ -297,7 +297,12 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     merged = {k: dict(v) for k, v in exp.overrides.items()}
     for node, params in (overrides or {}).items():
         merged.setdefault(node, {}).update(params)
-    robot = robot_of(load_configs(config, merged)[0], str(config))
+    sim_cfg = load_configs(config, merged)[0]
+    robot = robot_of(sim_cfg, str(config))
+    urdf = None
+    if record:   # the URDF every recording carries (the sim config's arm_mount shapes it)
+        from ..sim import assets
+        urdf = assets.robot_urdf_text(robot.name, getattr(sim_cfg, 'arm_mount', None))
     if goals_file:
         goal_list = goals_mod.load_goals(goals_file)
         if exp.expand is not None:
@@ -359,7 +364,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
                 rec.result = result
                 entry = trial_entry(name, goal, result)
                 if record:
-                    entry['recording'] = _record_trial(out, mode, gi, goal, rec, robot, config)
+                    entry['recording'] = _record_trial(out, mode, gi, goal, rec, robot, urdf)
                 trials.append(entry)
                 progress.end(index, label, result)
                 if snap_dir is not None and rec.snapshots:
@@ -386,7 +391,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
             'strips': strips}
 
 
-def _record_trial(out, mode, index, goal, rec, robot, config):
+def _record_trial(out, mode, index, goal, rec, robot, urdf):
     """Write one trial's MCAP under ``out/recordings``; return its path relative to ``out``.
 
     :param out: experiment folder
@@ -395,14 +400,11 @@ def _record_trial(out, mode, index, goal, rec, robot, config):
     :param goal: :class:`Goal`
     :param rec: the trial's (full) record
     :param robot: the robot description
-    :param config: the experiment's config (its ``arm_mount`` shapes the URDF)
+    :param urdf: the robot's URDF text (``/robot_description``)
     """
-    from ..sim import assets
     from .recording import write_trial
-    cfg = load_configs(config)[0]
     safe = ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(goal.name))
     rel = Path('recordings') / f'{mode}_{index:02d}_{safe}.mcap'
-    urdf = assets.robot_urdf_text(robot.name, getattr(cfg, 'arm_mount', None))
     write_trial(out / rel, rec, robot, urdf)
     return str(rel)
 
