@@ -184,12 +184,22 @@ def test_huge_wrench_torque_is_rejected_and_counted(start_stack):
     assert not s.dead(), s.logs()
 
 
-def test_negative_and_backward_clock_do_not_kill_planner_or_controller(start_stack):
+def stack_with_writer(start_stack, cls, topic):
+    """A fixed stack that is up, and our writer on ``topic`` once planner and controller read it.
+
+    :returns: ``(stack, observer, probe, publisher)``
+    """
     s, obs = start_stack('fixed')
     probe = faults.Probe(s, obs)
     probe.up(timeout=240.0)
-    pub = obs.node.create_publisher(Clock, '/clock', bn.QOS_RELIABLE)
-    probe.until(lambda: pub.get_subscription_count() >= 2, 30.0, 'the /clock readers')
+    pub = obs.node.create_publisher(cls, topic, bn.QOS_RELIABLE)
+    probe.until(lambda: pub.get_subscription_count() >= 2, 30.0, f'the {topic} readers')
+    return s, obs, probe, pub
+
+
+def test_negative_and_backward_clock_do_not_kill_planner_or_controller(start_stack):
+    s, obs, probe, pub = stack_with_writer(start_stack, Clock, '/clock')
+
     def clock(sec, nsec=0):
         m = Clock()
         m.clock.sec, m.clock.nanosec = sec, nsec
@@ -219,11 +229,7 @@ def test_negative_and_backward_clock_do_not_kill_planner_or_controller(start_sta
 
 
 def test_far_future_stamp_does_not_block_later_messages(start_stack):
-    s, obs = start_stack('fixed')
-    probe = faults.Probe(s, obs)
-    probe.up(timeout=240.0)
-    pub = obs.node.create_publisher(JointState, 'joint_states', bn.QOS_RELIABLE)
-    probe.until(lambda: pub.get_subscription_count() >= 2, 30.0, 'the joint_states readers')
+    s, obs, probe, pub = stack_with_writer(start_stack, JointState, 'joint_states')
     t0 = time.time()
     js = JointState()
     js.header.stamp.sec = int(probe.sim_now()) + 100000
