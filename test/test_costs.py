@@ -168,8 +168,8 @@ def test_every_term_has_one_class_and_the_package_exports_it():
     import hmppi_ros.core.costs as pkg
     for name, cls in COST_TERMS.items():
         assert cls.name == name
-        # Terms defined in the package are exported by it; draft terms of later issues
-        # (core/force.py, core/obstacle_cost_draft.py) register from their own modules.
+        # Terms defined in the package are exported by it; terms of other modules
+        # (core/force.py) register from their own modules.
         if not name.startswith('_test') and cls.__module__.startswith(pkg.__name__):
             assert getattr(pkg, cls.__name__) is cls, name
     assert COST_TERMS['task_pose'] is TaskPoseCost and issubclass(TaskPoseCost, PoseCost)

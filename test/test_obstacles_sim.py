@@ -171,9 +171,8 @@ def test_monitor_rejects_a_bad_interval(client):
 def test_obstacle_term_clearances_match_pybullet(client):
     """The cost term's sphere clearances against PyBullet: the description's spheres placed on
     PyBullet's own link frames, measured to the obstacle bodies with getClosestPoints."""
-    from hmppi_ros.core.costs import Rollout
-    from hmppi_ros.core.obstacle_cost_draft import (draft_context, ObstacleCost,
-                                                    ObstacleCostConfig)
+    from hmppi_ros.core.config import ObstacleCostConfig
+    from hmppi_ros.core.costs import CostContext, ObstacleCost, Rollout
     robot = load_robot('fixed')
     block = {'name': 'block', 'type': 'box', 'position': [0.33, -0.02, 0.37],
              'size': [0.2, 0.2, 0.2], 'yaw': 0.3}                  # just under the hand
@@ -184,8 +183,9 @@ def test_obstacle_term_clearances_match_pybullet(client):
             for j in range(pb.getNumJoints(arm, physicsClientId=client))]
     index = {i[12].decode(): i[0] for i in info}          # child link name -> index
     joint = {i[1].decode(): i[0] for i in info}
-    term = ObstacleCost(ObstacleCostConfig(), draft_context(robot, world, torch.float64,
-                                                            horizon=1))
+    ctx = CostContext(robot=robot, dtype=torch.float64,
+                      dt=torch.full((1,), 0.02, dtype=torch.float64), world=world)
+    term = ObstacleCost(ObstacleCostConfig(), ctx)
     spheres = [s for s in robot.collision_spheres if s.link != robot.base_link]
     assert len(spheres) == term.radii.shape[0]
     rng = np.random.default_rng(4)

@@ -205,15 +205,65 @@ def test_differentiable_kernels_agree_and_give_the_surface_normal():
 
 
 # --------------------------------------------------------------------------------------------
-# Draft cost terms (core/obstacle_cost_draft.py): move with them into core/costs/.
+# The collision cost terms (core/costs/obstacle.py).
 
-from hmppi_ros.core.costs import Rollout  # noqa: E402
+from hmppi_ros.core.config import ObstacleCostConfig, SelfCollisionCostConfig  # noqa: E402
+from hmppi_ros.core.costs import CostContext, Rollout  # noqa: E402
+from hmppi_ros.core.costs.obstacle import (link_joint_depths, ObstacleCost,  # noqa: E402
+                                           self_collision_pairs, SelfCollisionCost)
 from hmppi_ros.core.description import load_robot  # noqa: E402
-from hmppi_ros.core.obstacle_cost_draft import (draft_context, link_joint_depths,  # noqa: E402
-                                                ObstacleCost, ObstacleCostConfig,
-                                                ReferenceSpheres, self_collision_pairs,
-                                                SelfCollisionCost, SelfCollisionCostConfig)
 from hmppi_ros.core.robot import ArmKinematics  # noqa: E402
+
+
+def cost_context(robot, world=None, dtype=torch.float32, horizon=20):
+    """A cost context on a uniform 0.02 s grid of ``horizon`` steps."""
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    return CostContext(robot=robot, dtype=dtype, dt=torch.full((horizon,), 0.02, dtype=dtype),
+                       world=world)
+
+
+class ReferenceSpheres:
+    """Collision-sphere centres through pytorch-kinematics, every link frame (slow, independent).
+
+    :param robot: robot description or name
+    :param dtype: torch dtype
+    """
+
+    def __init__(self, robot, dtype=torch.float64):
+        self.robot = load_robot(robot) if isinstance(robot, str) else robot
+        self.kin = ArmKinematics(self.robot, dtype=dtype)
+        r = self.robot
+        spheres = list(r.collision_spheres)
+        base = list(r.base.collision_spheres) if r.base is not None else []
+        self.links = [s.link for s in spheres]
+        self.centers = torch.tensor([s.center for s in spheres], dtype=dtype)
+        self.base_centers = torch.tensor([s.center for s in base], dtype=dtype).reshape(-1, 3)
+        self.radii = torch.tensor([s.radius for s in spheres + base], dtype=dtype)
+        self.mount = torch.tensor(r.arm_mount, dtype=dtype)
+
+    def points(self, q, base=None):
+        """World positions of the sphere centres (arm spheres, then base spheres).
+
+        :param q: ``(N, n_joints)`` joint positions, rad
+        :param base: ``(N, 3)`` base poses ``x, y, yaw`` or None
+        :returns: ``(N, S, 3)``
+        """
+        frames = self.kin.chain.forward_kinematics(self.kin._chain_input(q), end_only=False)
+        arm = []
+        for link, c in zip(self.links, self.centers):
+            m = frames[link].get_matrix().to(q.dtype)                    # (N, 4, 4)
+            arm.append(m[:, :3, :3] @ c + m[:, :3, 3])
+        n = q.shape[0]
+        local = torch.stack(arm, 1) if arm else q.new_zeros(n, 0, 3)
+        if self.robot.base is None:
+            return local
+        local = torch.cat([local + self.mount, self.base_centers.expand(n, -1, -1)], 1)
+        if base is None:
+            return local
+        c, s = torch.cos(base[:, 2:3]), torch.sin(base[:, 2:3])
+        x = c * local[..., 0] - s * local[..., 1] + base[:, 0:1]
+        y = s * local[..., 0] + c * local[..., 1] + base[:, 1:2]
+        return torch.stack([x, y, local[..., 2]], -1)
 
 
 def rollout_of(q, base=None):
@@ -224,7 +274,7 @@ def rollout_of(q, base=None):
 @pytest.mark.parametrize('name', ['fixed', 'mobile', 'iiwa'])
 def test_sphere_centres_match_pytorch_kinematics(name):
     robot = load_robot(name)
-    ctx = draft_context(robot, None, torch.float64, horizon=4)
+    ctx = cost_context(robot, None, torch.float64, horizon=4)
     term = ObstacleCost(ObstacleCostConfig(), ctx)
     g = torch.Generator().manual_seed(2)
     q = torch.as_tensor(robot.ready_q) + 0.7 * torch.randn(3, 4, robot.n_joints, generator=g,
@@ -275,7 +325,7 @@ def test_obstacle_cost_is_weighted_intrusion_into_the_margin():
     world = parse_world({'obstacles': [{'name': 'ball', 'type': 'sphere', 'position': ball,
                                         'radius': 0.05}]})
     term = ObstacleCost(ObstacleCostConfig(weight=200.0, margin=0.05),
-                        draft_context(robot, world, torch.float64, horizon=2))
+                        cost_context(robot, world, torch.float64, horizon=2))
     q = torch.as_tensor(robot.ready_q, dtype=torch.float64).expand(1, 2, -1)
     clear = term.clearances(rollout_of(q))
     assert clear[0, 0].tolist() == pytest.approx(gaps.tolist(), abs=1e-9)
@@ -294,7 +344,7 @@ def test_obstacle_cost_world_switch_and_allowed_contact():
              'size': [2.0, 2.0, 0.1], 'contact': 'allowed'}     # under every sphere
     world = parse_world({'obstacles': [table]})
     q = torch.as_tensor(robot.ready_q, dtype=torch.float64).expand(2, 3, -1)
-    ctx = draft_context(robot, world, torch.float64, horizon=3)
+    ctx = cost_context(robot, world, torch.float64, horizon=3)
     assert torch.all(ObstacleCost(ObstacleCostConfig(), ctx)(rollout_of(q)) == 0.0)
     strict = ObstacleCost(ObstacleCostConfig(weight=100.0, include_allowed=True), ctx)
     heights = centres[:, 2] - radii - top                # each sphere's gap above the top
@@ -322,7 +372,7 @@ def test_mobile_obstacle_cost_follows_the_base():
     world = parse_world({'obstacles': [{'name': 'post', 'type': 'sphere', 'position': ball,
                                         'radius': 0.1}]})
     term = ObstacleCost(ObstacleCostConfig(weight=10.0, margin=0.05),
-                        draft_context(robot, world, torch.float64, horizon=1))
+                        cost_context(robot, world, torch.float64, horizon=1))
     q = torch.as_tensor(robot.ready_q, dtype=torch.float64).view(1, 1, -1)
     base = torch.tensor([[pose]], dtype=torch.float64)
     assert term.clearances(rollout_of(q, base))[0, 0].tolist() == pytest.approx(
@@ -355,7 +405,7 @@ def test_self_collision_pairs_skip_neighbours_and_ready_overlaps():
 def test_self_collision_cost_zero_at_ready_positive_when_folded():
     robot = load_robot('fixed')
     term = SelfCollisionCost(SelfCollisionCostConfig(weight=100.0, margin=0.02),
-                             draft_context(robot, None, torch.float64, horizon=2))
+                             cost_context(robot, None, torch.float64, horizon=2))
     ready = torch.as_tensor(robot.ready_q, dtype=torch.float64)
     folded = ready.clone()
     folded[1], folded[3], folded[5] = 1.7, -3.0, 0.0     # elbow folded, hand swung to the base

@@ -187,6 +187,32 @@ class BaseSmoothnessCostConfig:
 
 
 @dataclass
+class ObstacleCostConfig:
+    """Robot collision spheres against the world file's obstacles (costs/obstacle.py)."""
+
+    enabled: bool = param(True, 'use this cost term (zero cost while no world_file is set)')
+    weight: float = param(1000.0, 'per sphere and metre of intrusion into the margin', '1/m',
+                          lo=0.0)
+    margin: float = param(0.05, 'clearance below which a sphere costs', 'm', lo=0.0, hi=1.0)
+    include_allowed: bool = param(False, 'also keep clear of contact: allowed obstacles '
+                                  '(tables a force task touches)')
+
+
+@dataclass
+class SelfCollisionCostConfig:
+    """Sphere pairs of arm links two or more joints apart (costs/obstacle.py)."""
+
+    enabled: bool = param(True, 'use this cost term')
+    weight: float = param(1000.0, 'per pair and metre of intrusion into the margin', '1/m',
+                          lo=0.0)
+    margin: float = param(0.02, 'gap below which a pair costs', 'm', lo=0.0, hi=0.5)
+    min_joints: int = param(2, 'pairs whose links are at least this many joints apart', lo=1,
+                            hi=20)
+    prune_samples: int = param(4096, 'seeded configurations that find the pairs able to meet '
+                               'within the joint limits (0: keep all pairs)', lo=0, hi=1000000)
+
+
+@dataclass
 class CoordinationConfig:
     """Whole-body coordination weighting (ours, DESIGN §5): base when far, arm when near."""
 
@@ -369,6 +395,8 @@ class SimConfig:
     initial_q: list = robot_param('ready_q', 'initial arm joint positions', 'rad')
     initial_base: list = param([0.0, 0.0, 0.0], 'initial base pose x, y, yaw', 'm, m, rad',
                                length=3)
+    world_file: str = param('', 'world file (DESIGN §7): a name in worlds/ or a path; its '
+                            'obstacles become static bodies, and contacts with them are counted')
     arm_mount: list = robot_param('arm_mount', 'arm base (the description\'s base_link) in the '
                                   'mobile base frame; must match the planner and controller '
                                   'arm_mount', 'm', per_joint=False, length=3)
@@ -480,6 +508,10 @@ class PlannerConfig:
     terminal_pose: TerminalPoseCostConfig = section(TerminalPoseCostConfig)
     straight_line: StraightLineCostConfig = section(StraightLineCostConfig)
     base_smoothness: BaseSmoothnessCostConfig = section(BaseSmoothnessCostConfig)
+    obstacle: ObstacleCostConfig = section(ObstacleCostConfig)
+    self_collision: SelfCollisionCostConfig = section(SelfCollisionCostConfig)
+    world_file: str = param('', 'world file (DESIGN §7): a name in worlds/ or a path; the '
+                            'obstacle term plans around its obstacles; empty: none')
     wipe_path: WipePathCostConfig = section(WipePathCostConfig)
     wipe: WipeConfig = section(WipeConfig)
     force: ForceControlConfig = section(ForceControlConfig)
@@ -553,6 +585,10 @@ class ControllerConfig:
     joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
     task_pose: TaskPoseCostConfig = section(TaskPoseCostConfig)
+    obstacle: ObstacleCostConfig = section(ObstacleCostConfig)
+    self_collision: SelfCollisionCostConfig = section(SelfCollisionCostConfig)
+    world_file: str = param('', 'world file (DESIGN §7): a name in worlds/ or a path; the '
+                            'obstacle term keeps clear of its obstacles; empty: none')
     wipe: WipeConfig = section(WipeConfig)
     force: ForceControlConfig = section(ForceControlConfig)
     kp: list = robot_param('kp', 'nominal PD stiffness of eq. 1 (scaled down for stability at '

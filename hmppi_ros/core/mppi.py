@@ -47,6 +47,7 @@ from .costs import build_costs, CostContext, CostManager
 from .costs.base import state_rows
 from .dynamics import Integrator
 from .robot import ArmKinematics
+from .world import load_world, resolve_world
 
 DTYPES = {'float32': torch.float32, 'float64': torch.float64}
 
@@ -257,7 +258,10 @@ class MPPI:
         self.time_shift = TimeShift(self.dt, shift, steps_first=self._sample_major, **self._opts)
 
         mount = tuple(getattr(cfg, 'arm_mount', None) or robot.arm_mount)
-        ctx = CostContext(robot, self.dtype, self.device, self.integrator.dt, arm_mount=mount)
+        world_file = getattr(cfg, 'world_file', '')
+        self.world = load_world(resolve_world(world_file)) if world_file else None
+        ctx = CostContext(robot, self.dtype, self.device, self.integrator.dt, arm_mount=mount,
+                          world=self.world)
         self.keep_rollouts = bool(keep_rollouts)
         self.costs = CostManager(build_costs(cfg.costs, cfg, ctx), track=self.keep_rollouts)
         self.terms = self.costs.terms
@@ -305,6 +309,14 @@ class MPPI:
         self._one_bound = self._bound_runs[0][2] if len(self._bound_runs) == 1 else None
         self.nonfinite_resets = 0
         self._last = None          # (rollout, q0, base0, total) of the last iteration
+
+    def set_world(self, world):
+        """Use another obstacle world in the collision terms (rebuilds their constants).
+
+        :param world: :class:`~hmppi_ros.core.world.ObstacleWorld` or None (no obstacles)
+        """
+        self.world = world
+        self.costs.set_world(world)
 
     # ------------------------------------------------------------------ warm start
 

@@ -36,9 +36,11 @@ from . import wheels as wh
 from . import contact as ct
 from .assets import robot_urdf_text, swerve_joints, write_temp_urdf
 from .dynamics import PyBulletDynamics
+from .obstacles import CollisionMonitor, Obstacles
 from .wrench import WrenchSchedule
 from ..core.config import complete, ConfigError, SimConfig
 from ..core.types import RobotState
+from ..core.world import load_world, resolve_world
 
 log = logging.getLogger(__name__)
 
@@ -131,7 +133,14 @@ class World:
         #: made by the first :meth:`add_task_table`
         self.contact = None
         self._tables = []
+        #: the world file's static bodies (:class:`~hmppi_ros.sim.obstacles.Obstacles`) and
+        #: their per-step collision statistics (:class:`~hmppi_ros.sim.obstacles.
+        #: CollisionMonitor`, updated by :meth:`step`); None without a world file
+        self.obstacles = None
+        self.collisions = None
         self._reset_counters()
+        if cfg.world_file:
+            self.set_obstacles(load_world(resolve_world(cfg.world_file)))
 
     # ---------------------------------------------------------------------------------------
     # Loading.
@@ -326,6 +335,8 @@ class World:
             self._apply_wrenches()
         pb.stepSimulation(physicsClientId=cid)
         self._steps += 1
+        if self.collisions is not None:
+            self.collisions.update()
 
     def set_base_twist(self, twist):
         """Command the base twist held by the wheel servos until the next command.
@@ -518,6 +529,39 @@ class World:
         return np.asarray(st[4]), np.asarray(st[5])
 
     # ---------------------------------------------------------------------------------------
+    # Obstacles (issue 11, DESIGN §7): a world file's boxes and spheres, collision counting.
+
+    def set_obstacles(self, world, clearance_every=10, max_distance=0.3):
+        """Replace the static obstacles with a world's, and restart the collision statistics.
+
+        Contacts with forbidden obstacles are counted after every :meth:`step` (about 2 us);
+        the clearance is queried every ``clearance_every`` steps and on every step in contact
+        (:class:`~hmppi_ros.sim.obstacles.CollisionMonitor`).
+
+        :param world: :class:`~hmppi_ros.core.world.ObstacleWorld`, or None to remove them
+        :param clearance_every: physics steps between clearance queries
+        :param max_distance: clearance search radius, m
+        """
+        if self.obstacles is not None:
+            self.obstacles.remove()
+        self.obstacles = self.collisions = None
+        if world is None or not len(world):
+            return
+        self.obstacles = Obstacles(world, self._cid, visual=True)
+        self.collisions = CollisionMonitor(self.obstacles, self.body, clearance_every,
+                                           max_distance)
+
+    def collision_summary(self):
+        """Return ``{'collisions': steps in forbidden contact, 'min_clearance_m': m | None}``.
+
+        Counted since the obstacles were set or the last :meth:`reset`; zeros (and None)
+        without obstacles.
+        """
+        if self.collisions is None:
+            return {'collisions': 0, 'min_clearance_m': None}
+        return self.collisions.summary()
+
+    # ---------------------------------------------------------------------------------------
     # Force tasks (issue 12, docs/force.md): a table, the wrist sensor, the tool contact.
 
     def add_task_table(self, table):
@@ -657,6 +701,8 @@ class World:
         self._put_initial_state()
         self.wrenches.clear()
         self._reset_counters()
+        if self.collisions is not None:
+            self.collisions.reset()
 
     # ---------------------------------------------------------------------------------------
     # Pictures.

@@ -12,7 +12,9 @@ is imported (so a name means the same class whatever imports first):
 - :mod:`.mobile`: ``base_goal`` (eq. 23), ``coordination`` (mobile only);
 - :mod:`.energy`: ``energy`` (eq. 28-31, the controller's potential field);
 - :mod:`.motion`: ``terminal_pose`` (eq. 19's terminal cost), ``straight_line``,
-  ``base_smoothness`` (motion quality, issue 17; ``docs/motion.md``).
+  ``base_smoothness`` (motion quality, issue 17; ``docs/motion.md``);
+- :mod:`.obstacle`: ``obstacle`` (robot spheres against the world file's primitives) and
+  ``self_collision`` (sphere pairs of the arm), issue 11; ``docs/obstacles.md``.
 
 Users add a term with :func:`register_cost` (a new, unused name) and list it under ``costs``.
 """
@@ -23,10 +25,11 @@ from .energy import EnergyCost
 from .limits import JointLimitCost, StopCost, VelocityCost
 from .mobile import BaseGoalCost, CoordinationCost
 from .motion import BaseSmoothnessCost, StraightLineCost, TerminalPoseCost
+from .obstacle import ObstacleCost, SelfCollisionCost
 from .task import EquilibriumCost, PoseCost, TaskPoseCost
 
 __all__ = ['BaseGoalCost', 'BaseSmoothnessCost', 'build_costs', 'COST_TERMS',
            'CoordinationCost', 'CostContext', 'CostManager', 'CostTerm', 'EnergyCost',
-           'EquilibriumCost', 'JointLimitCost', 'PoseCost', 'register_cost', 'Rollout',
-           'StopCost', 'StraightLineCost', 'TaskPoseCost', 'TerminalPoseCost', 'total_cost',
+           'EquilibriumCost', 'JointLimitCost', 'ObstacleCost', 'PoseCost', 'register_cost',
+           'Rollout', 'SelfCollisionCost', 'StopCost', 'StraightLineCost', 'TaskPoseCost', 'TerminalPoseCost', 'total_cost',
            'VelocityCost']

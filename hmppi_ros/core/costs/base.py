@@ -98,6 +98,8 @@ class CostContext:
     :param arm_mount: ``(3,)`` arm base in the base frame, m, when a config overrides the
         description's ``arm_mount``; None uses the description's
     :param mobile: derived from ``robot`` (must agree when given)
+    :param world: :class:`~hmppi_ros.core.world.ObstacleWorld` the collision terms avoid, or
+        None (no obstacles); terms get later changes through :meth:`CostTerm.set_world`
     :raises ValueError: no time grid, ``mobile`` contradicting ``robot``, a bad mount
     """
 
@@ -107,6 +109,7 @@ class CostContext:
     dt: Optional[torch.Tensor] = None
     arm_mount: Optional[tuple] = None
     mobile: Optional[bool] = None
+    world: Optional[object] = None
 
     def __post_init__(self):
         if self.robot is None:
@@ -204,6 +207,12 @@ class CostTerm:
         :param rotation: ``(3, 3)`` tensor, world
         """
 
+    def set_world(self, world):
+        """Receive a new obstacle world; terms that ignore the world keep this no-op.
+
+        :param world: :class:`~hmppi_ros.core.world.ObstacleWorld` or None
+        """
+
     def __call__(self, rollout):
         """Return weighted per-step costs ``(K, H)``.
 
@@ -279,6 +288,14 @@ class CostManager:
         """
         for term in self.terms:
             term.set_goal(position, rotation)
+
+    def set_world(self, world):
+        """Hand an obstacle world (or None) to every term (rebuilds constants; not per step).
+
+        :param world: :class:`~hmppi_ros.core.world.ObstacleWorld` or None
+        """
+        for term in self.terms:
+            term.set_world(world)
 
     def __call__(self, rollout):
         """Return the summed weighted per-step costs ``(K, H)`` and remember each term's.
