@@ -213,6 +213,34 @@ class SelfCollisionCostConfig:
 
 
 @dataclass
+class TrackabilityCostConfig:
+    """References the controller can track: acceleration headroom (costs/trackability.py).
+
+    Per step: ``weight * sum_j (max(|qdd_j| - rho_a a_c, 0) / a_c)^2`` (+ the same on the
+    velocity against ``rho_v qd_max`` when ``velocity_weight`` > 0), ``a_c`` the controller's
+    acceleration bound; docs/trackability.md.
+    """
+
+    enabled: bool = param(False, 'use this cost term')
+    weight: float = param(100.0, 'weight of the squared excess, as a fraction of a_c', lo=0.0)
+    impedance: str = param('medium', "the controller's impedance preset, whose max_acceleration "
+                           'is a_c (match hmppi_controller impedance); empty: max_acceleration',
+                           choices=('', 'stiff', 'medium', 'compliant'))
+    max_acceleration: float = param(10.0, "a_c when impedance is empty (match hmppi_controller "
+                                    'max_acceleration)', 'rad/s^2', lo=0.01)
+    acceleration_headroom: float = param(0.8, 'rho_a, share of a_c the reference may use (the '
+                                         'rest is left to correct tracking errors)', lo=0.01,
+                                         hi=1.0)
+    velocity_weight: float = param(0.0, 'weight of the velocity part relative to the '
+                                   'acceleration part (0: off)', lo=0.0)
+    velocity_headroom: float = param(0.9, 'rho_v, share of qd_max the reference may use',
+                                     lo=0.01, hi=1.0)
+    window: float = param(0.0, 'score only the steps that start within this time of the state '
+                          '(the part the controller tracks before the next plan); 0: all',
+                          's', lo=0.0)
+
+
+@dataclass
 class CoordinationConfig:
     """Whole-body coordination weighting (ours, DESIGN §5): base when far, arm when near."""
 
@@ -510,6 +538,7 @@ class PlannerConfig:
     base_smoothness: BaseSmoothnessCostConfig = section(BaseSmoothnessCostConfig)
     obstacle: ObstacleCostConfig = section(ObstacleCostConfig)
     self_collision: SelfCollisionCostConfig = section(SelfCollisionCostConfig)
+    trackability: TrackabilityCostConfig = section(TrackabilityCostConfig)
     world_file: str = param('', 'world file (DESIGN §7): a name in worlds/ or a path; the '
                             'obstacle term plans around its obstacles; empty: none')
     wipe_path: WipePathCostConfig = section(WipePathCostConfig)

@@ -14,7 +14,9 @@ is imported (so a name means the same class whatever imports first):
 - :mod:`.motion`: ``terminal_pose`` (eq. 19's terminal cost), ``straight_line``,
   ``base_smoothness`` (motion quality, issue 17; ``docs/motion.md``);
 - :mod:`.obstacle`: ``obstacle`` (robot spheres against the world file's primitives) and
-  ``self_collision`` (sphere pairs of the arm), issue 11; ``docs/obstacles.md``.
+  ``self_collision`` (sphere pairs of the arm), issue 11; ``docs/obstacles.md``;
+- :mod:`.trackability`: ``trackability`` (reference accelerations beyond the controller's
+  bound, the planner's view of the low level), issue 11; ``docs/trackability.md``.
 
 Users add a term with :func:`register_cost` (a new, unused name) and list it under ``costs``.
 """
@@ -27,9 +29,10 @@ from .mobile import BaseGoalCost, CoordinationCost
 from .motion import BaseSmoothnessCost, StraightLineCost, TerminalPoseCost
 from .obstacle import ObstacleCost, SelfCollisionCost
 from .task import EquilibriumCost, PoseCost, TaskPoseCost
+from .trackability import TrackabilityCost
 
 __all__ = ['BaseGoalCost', 'BaseSmoothnessCost', 'build_costs', 'COST_TERMS',
            'CoordinationCost', 'CostContext', 'CostManager', 'CostTerm', 'EnergyCost',
            'EquilibriumCost', 'JointLimitCost', 'ObstacleCost', 'PoseCost', 'register_cost',
-           'Rollout', 'SelfCollisionCost', 'StopCost', 'StraightLineCost', 'TaskPoseCost', 'TerminalPoseCost', 'total_cost',
-           'VelocityCost']
+           'Rollout', 'SelfCollisionCost', 'StopCost', 'StraightLineCost', 'TaskPoseCost',
+           'TerminalPoseCost', 'total_cost', 'TrackabilityCost', 'VelocityCost']

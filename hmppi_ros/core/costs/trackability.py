@@ -1,0 +1,154 @@
+"""The "up" channel of the hierarchy (issue 11 item 4): references the controller can track.
+
+DESIGN §5 (report section III.B, "communication between the cost function across both
+levels"): the planner should know how well the low level tracks its reference. Config section
+:class:`~hmppi_ros.core.config.TrackabilityCostConfig`; measurements in ``docs/trackability.md``.
+
+Why acceleration headroom (option b) and not the others:
+
+- Torque feasibility (``g(q) + M(q) qdd`` of eq. 1 against ``tau_max``) has nothing to act
+  on: in the lock-step runner the hierarchical stack's peak ``|tau| / tau_max`` over the ten
+  built-in goals is at most 0.25, so a torque bound with any sensible headroom costs nothing.
+  Core also has no batched rigid-body model: PyBullet recomputes the Panda's inertias from
+  its meshes, so the masses the model would need live only in the simulator.
+- The measured tracking error as feedback (option c) has to be the same in lock-step and over
+  ROS and changes what the planner plans from; that is the planner's and the nodes' business,
+  not a cost term's.
+- What limits tracking is the controller's own action bound ``a_c``
+  (``ControllerConfig.max_acceleration``, set by its impedance preset): Energy-MPPI follows
+  the reference only through its sampled accelerations (eq. 1's PD part holds the
+  controller's own desired state, not the reference), so a reference that asks for more than
+  ``a_c`` is followed late, and one that asks for all of ``a_c`` leaves nothing to take
+  back a lag or a push. With ``compliant`` (``a_c`` = 3 rad/s^2 against the planner's
+  5 rad/s^2 action bound) the hand's deviation from the reference is five times that of
+  ``medium``.
+
+Cost per step ``h`` of the planner's rollout (eq. 4-5, the actions ``u_h = qdd_h``; a stage
+cost of eq. 19), over the arm joints ``j``::
+
+    c_h = weight * sum_j [ (max(|qdd_hj| - rho_a a_c, 0) / a_c)^2
+                           + w_v (max(|qd_hj| - rho_v qd_max_j, 0) / qd_max_j)^2 ]
+
+``rho_a`` (``acceleration_headroom``) is the share of ``a_c`` the reference may use and
+``rho_v``, ``w_v`` the same for the velocity against the robot's ``qd_max`` (off by default:
+the controller clips its desired velocity to ``qd_max`` but reaching stays far below it).
+Zero within the bounds, quadratic beyond, so the planner's samples are ranked by how far they
+exceed what the controller can follow. ``window`` > 0 scores only the steps that start within
+that time of the state: the part of the reference the controller tracks before the next plan
+replaces it. Every choice (preset or explicit ``a_c``, velocity part, window) is fixed at
+construction; a call is a few elementwise passes over ``(n, K, W)`` planes.
+"""
+
+import numpy as np
+import torch
+
+from .base import CostTerm, register_cost
+
+
+def controller_bound(cfg):
+    """The controller's acceleration bound ``a_c`` a trackability section names, rad/s^2.
+
+    :param cfg: :class:`~hmppi_ros.core.config.TrackabilityCostConfig`
+    :returns: ``max_acceleration`` of the preset ``cfg.impedance``, or ``cfg.max_acceleration``
+        when ``impedance`` is empty
+    :raises ValueError: an unknown preset or a bound that is not positive, naming the key
+    """
+    from ..config import IMPEDANCE
+    name = cfg.impedance
+    if name:
+        if name not in IMPEDANCE:
+            raise ValueError(f'cost term "trackability": impedance must be empty or one of '
+                             f'{", ".join(IMPEDANCE)}, got {name!r}')
+        return float(IMPEDANCE[name]['max_acceleration'])
+    a_c = float(cfg.max_acceleration)
+    if not (np.isfinite(a_c) and a_c > 0.0):
+        raise ValueError(f'cost term "trackability": max_acceleration must be > 0, got {a_c!r}')
+    return a_c
+
+
+def _fraction(cfg, key):
+    """Return ``cfg.<key>`` as a float in ``(0, 1]``; raise ``ValueError`` naming ``key``."""
+    v = float(getattr(cfg, key))
+    if not 0.0 < v <= 1.0:
+        raise ValueError(f'cost term "trackability": {key} must lie in (0, 1], got {v!r}')
+    return v
+
+
+def window_steps(dt, window):
+    """Number of leading steps that start within ``window`` s of the state (0: all).
+
+    Step ``h`` starts at ``sum(dt[:h])``; step 0 always counts.
+
+    :param dt: ``(H,)`` step lengths, s (array-like)
+    :param window: s; 0 scores the whole horizon
+    :returns: ``W`` in ``1..H``
+    :raises ValueError: a negative window
+    """
+    dt = np.asarray(dt, dtype=float).reshape(-1)
+    if window < 0.0:
+        raise ValueError(f'cost term "trackability": window must be >= 0, got {window!r}')
+    if window == 0.0:
+        return len(dt)
+    start = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+    return max(1, int(np.count_nonzero(start < window - 1e-12)))
+
+
+@register_cost('trackability')
+class TrackabilityCost(CostTerm):
+    """Reference accelerations (and velocities) beyond what the controller can follow.
+
+    See the module docstring for the cost; symbols: ``a_c`` the controller's acceleration
+    bound (:func:`controller_bound`), ``rho_a`` = ``acceleration_headroom``, ``rho_v`` =
+    ``velocity_headroom``, ``w_v`` = ``velocity_weight``, ``W`` the scored steps
+    (:func:`window_steps`).
+
+    :param cfg: :class:`~hmppi_ros.core.config.TrackabilityCostConfig`
+    :param ctx: :class:`~.base.CostContext`
+    :raises ValueError: a bad preset, bound, headroom, window or velocity weight, named
+    """
+
+    def __init__(self, cfg, ctx):
+        super().__init__(cfg, ctx)
+        a_c = controller_bound(cfg)
+        self.a_c = a_c
+        self.a_lim = _fraction(cfg, 'acceleration_headroom') * a_c
+        self.a_scale = self.weight / (a_c * a_c)
+        dt = ctx.dt.detach().cpu().numpy()
+        self.steps = window_steps(dt, float(cfg.window))
+        self.full = self.steps == len(dt)
+        w_v = float(cfg.velocity_weight)
+        if not (np.isfinite(w_v) and w_v >= 0.0):
+            raise ValueError(f'cost term "trackability": velocity_weight must be >= 0, '
+                             f'got {w_v!r}')
+        self.v_lim = self.v_scale = None
+        if w_v > 0.0:
+            qd_max = self.tensor(self.robot.qd_max).reshape(-1, 1, 1)         # (n, 1, 1)
+            self.v_lim = _fraction(cfg, 'velocity_headroom') * qd_max
+            self.v_scale = self.weight * w_v / (qd_max * qd_max)
+
+    def excess(self, rollout):
+        """Unweighted-by-step cost of the scored steps, ``(K, W)``.
+
+        :param rollout: :class:`~.base.Rollout` (``qdd``, and ``qd`` with the velocity part)
+        """
+        w = self.steps
+        a = rollout.qdd.permute(2, 0, 1)[:, :, :w]                  # (n, K, W)
+        e = a.abs().sub_(self.a_lim).clamp_(min=0.0)
+        c = (e * e).sum(0).mul_(self.a_scale)                        # (K, W)
+        if self.v_lim is not None:
+            v = rollout.qd.permute(2, 0, 1)[:, :, :w]
+            ev = (v.abs() - self.v_lim).clamp_(min=0.0)
+            c = c + (ev * ev * self.v_scale).sum(0)
+        return c
+
+    def __call__(self, rollout):
+        """Return weighted per-step costs ``(K, H)``, zero past the window.
+
+        :param rollout: :class:`~.base.Rollout`
+        """
+        c = self.excess(rollout)
+        if self.full:
+            return c
+        out = c.new_zeros(rollout.shape)
+        out[:, :self.steps] = c
+        return out
