@@ -3,6 +3,8 @@
 Usage::
 
     hmppi experiment compare [--config F] [--goals F] [--out DIR] [--ros] [--seed N]
+    hmppi experiment obstacles --world FILE [--goals F] [--controller-obstacle both|on|off]
+        [--out DIR]          (issue 11: the world's goals, controller obstacle cost on and off)
     hmppi experiment wipe --task FILE [--config fixed|mobile] [--mode MODE ...] [--force N]
         [--out DIR]          (issue 12; its own options, experiments/wipe.py)
     python -m hmppi_ros.experiments.cli push --out results/push
@@ -15,7 +17,11 @@ import shlex
 import sys
 
 from .lockstep import parse_overrides  # noqa: F401 (hmppi_ros.experiments.cli API)
-from .scenarios import EXPERIMENTS, MODES_ALL
+from .scenarios import EXPERIMENTS, MODES_ALL, VARIANTS
+
+# --controller-obstacle choices: which of the ablation's runs (scenarios.VARIANTS) to make.
+CONTROLLER_OBSTACLE = {'both': VARIANTS, 'on': ('controller_obstacle_on',),
+                       'off': ('controller_obstacle_off',)}
 
 
 def build_parser(prog='hmppi experiment'):
@@ -37,6 +43,15 @@ def build_parser(prog='hmppi experiment'):
     p.add_argument('--goals', help='YAML goal file replacing the built-in goals: a list of '
                    '{position: [x,y,z], orientation: [qx,qy,qz,qw], pushes: [{time, force, '
                    'duration, link}], timeout}')
+    p.add_argument('--world', metavar='FILE', help='world file (DESIGN §7): a shipped world '
+                   '(wall, shelf, table, mobile_wall, mobile_table, ...: worlds/NAME.yaml) or a '
+                   'path; its obstacles go to the sim, planner and controller of every trial '
+                   '(world_file), and trials count collisions. Required by obstacles, whose '
+                   'goals are the world\'s own unless --goals is given; its robot picks the '
+                   'default --config')
+    p.add_argument('--controller-obstacle', choices=sorted(CONTROLLER_OBSTACLE),
+                   help='obstacles: the hierarchical runs with the controller\'s obstacle cost '
+                   'on, off, or both on the same goals (default both; the planner is the same)')
     p.add_argument('--out', help='output folder (default results/NAME)')
     p.add_argument('--ros', action='store_true', help='run over the three-node ROS 2 stack')
     p.add_argument('--seed', type=int, default=0, help='base seed (default 0)')
@@ -68,13 +83,20 @@ def main(argv=None):
     from ..core.config import ConfigError
     from .goals import GoalFileError
     from .scenarios import run_experiment
+    variants = None
+    if args.controller_obstacle:
+        if args.name != 'obstacles':
+            print('hmppi experiment: error: --controller-obstacle is for the obstacles '
+                  'experiment', file=sys.stderr)
+            return 2
+        variants = CONTROLLER_OBSTACLE[args.controller_obstacle]
     try:
         overrides = parse_overrides(args.set)
         result = run_experiment(
             args.name, config=args.config, goals_file=args.goals, out_dir=args.out,
             seed=args.seed, modes=args.modes, ros=args.ros, timeout=args.timeout,
             snapshots=not args.no_snapshots, max_goals=args.max_goals, overrides=overrides,
-            record=args.record, settle=args.settle,
+            record=args.record, settle=args.settle, world=args.world, variants=variants,
             command='hmppi experiment ' + ' '.join(shlex.quote(a) for a in argv))
     except (GoalFileError, ConfigError, ValueError) as exc:
         print(f'hmppi experiment: error: {exc}', file=sys.stderr)
@@ -87,9 +109,14 @@ def main(argv=None):
         if not isinstance(s, dict) or 'trials' not in s:
             continue
         ttg = (s.get('time_to_goal_s') or {}).get('median')
+        col = s.get('collisions') or {}
+        clear = (s.get('min_clearance_m') or {}).get('min')
         print(f'{args.name} {mode}: {s["successes"]}/{s["trials"]} reached, median time to goal '
               f'{"n/a" if ttg is None else f"{ttg:.2f} s"}, median compute '
-              f'{(s.get("compute_ms") or {}).get("median") or float("nan"):.2f} ms')
+              f'{(s.get("compute_ms") or {}).get("median") or float("nan"):.2f} ms'
+              + ('' if not result['meta'].get('world_file') else
+                 f', collision steps {col.get("total")} in {col.get("trials_with")} trial(s), '
+                 f'min clearance {"n/a" if clear is None else f"{clear * 100:.1f} cm"}'))
     ratios = result['summary'].get('ratios_single_over_hierarchical')
     if ratios:
         print('single/hierarchical ratios: ' + ', '.join(

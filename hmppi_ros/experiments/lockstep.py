@@ -354,6 +354,7 @@ class LockstepRunner(TrialRunner):
                              {'kp': law.kp.tolist(), 'kd': law.kd.tolist(),
                               'command_period_s': period})
             rec.info['wall_s'] = time.perf_counter() - wall0
+            rec.info.update(collision_fields(world))
             return rec
         finally:
             world.close()
@@ -515,6 +516,23 @@ def reference_deviation(kin, series, mobile):
     pos, _ = kin.forward(q, base)
     d = series['ee_pos'] - pos.numpy()
     return np.sqrt((d * d).sum(-1))
+
+
+def collision_fields(world):
+    """The trial's collision fields from the sim world (DESIGN §7).
+
+    ``collisions``: physics steps with a robot-world contact that is not ``contact: allowed``
+    (the floor is not an obstacle); ``min_clearance_m``: the smallest robot-obstacle distance
+    of the trial (PyBullet's closest points on the collision meshes, negative in penetration;
+    None when nothing forbidden came within the monitor's search radius). Without a world
+    file: 0 and None. The world is built fresh for every trial, so the counts are the trial's.
+
+    :param world: the :class:`~hmppi_ros.sim.world.World` of the trial
+    :returns: ``{'collisions': int, 'min_clearance_m': float | None}``
+    """
+    summary = getattr(world, 'collision_summary', None)
+    out = summary() if summary is not None else {'collisions': 0, 'min_clearance_m': None}
+    return {'collisions': int(out['collisions']), 'min_clearance_m': out['min_clearance_m']}
 
 
 def add_goal_marker(world, position, radius=0.03):

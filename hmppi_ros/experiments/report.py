@@ -121,6 +121,13 @@ def summarize_mode(trials, records=None):
                 'base_yaw_travel_rad'):
         if any(t.get(key) is not None for t in trials):
             out[key] = metrics.summarize([t.get(key) for t in trials])
+    # Obstacles (issue 11, DESIGN §7): collision steps and clearance, every experiment (0 and
+    # None without a world; None over ROS with one, where the sim does not report them).
+    counted = [int(t['collisions']) for t in trials if t.get('collisions') is not None]
+    out['collisions'] = {'total': sum(counted) if counted else None,
+                         'trials_with': sum(1 for c in counted if c > 0) if counted else None,
+                         'max': max(counted) if counted else None}
+    out['min_clearance_m'] = metrics.summarize([t.get('min_clearance_m') for t in trials])
     if any(t.get('recovery_time_s') is not None or t.get('recovered') is not None
            for t in trials) and any(t.get('pushes') for t in trials):
         pushed = [t for t in trials if t.get('pushes')]

@@ -142,6 +142,12 @@ class RosRunner(TrialRunner):
             stack.stop()
         rec.info['wall_s'] = time.perf_counter() - wall0
         rec.info['logs'] = str(self.log_dir / f'trial_{trial_index}')
+        # The sim node does not publish its collision count (it lives in another process):
+        # without a world there is nothing to count (0, as in lock-step); with one the fields
+        # say "not measured" (None) rather than a zero nobody counted.
+        counted = not self.sim_cfg.world_file
+        rec.info['collisions'] = 0 if counted else None
+        rec.info['min_clearance_m'] = None
         return rec
 
 

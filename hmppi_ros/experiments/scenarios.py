@@ -17,12 +17,25 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..core.config import robot_of
+from ..core.world import load_world, resolve_world, worlds_dir
 from . import goals as goals_mod
 from . import metrics
 from . import report as rp
 from .lockstep import load_configs
 
 MODES_ALL = ('hierarchical', 'single_level', 'single_level_1khz')
+# Controller ablation of the obstacles experiment (issue 11): the hierarchical mode is run once
+# per variant on every goal, with the same planner; results.json keeps ``mode: hierarchical``
+# and names the variant in ``variant``.
+VARIANTS = ('controller_obstacle_on', 'controller_obstacle_off')
+VARIANT_TEXT = {
+    'controller_obstacle_on': 'the Energy-MPPI controller lists the `obstacle` cost (the '
+                              'shipped config): it keeps its collision spheres clear of the '
+                              'world while it tracks and while it pulls back after a push',
+    'controller_obstacle_off': 'the same run with `obstacle` removed from the controller\'s '
+                               'costs only; the planner (and its obstacle cost) is unchanged, '
+                               'so the reference still avoids the obstacles',
+}
 
 # Report figures reproduced by the snapshot strips, per experiment and mode.
 FIGURES = {
@@ -34,6 +47,10 @@ FIGURES = {
     ('push', 'hierarchical'): 'fig7 push during the motion, hierarchical MPPI',
     ('mobile', 'hierarchical'): 'fig8/9 mobile-base goal out of reach, hierarchical MPPI',
     ('mobile', 'single_level'): 'mobile-base goal out of reach, single-level STORM',
+    ('obstacles', 'hierarchical/controller_obstacle_on'): 'obstacles, hierarchical MPPI, '
+    'controller obstacle cost on',
+    ('obstacles', 'hierarchical/controller_obstacle_off'): 'obstacles, hierarchical MPPI, '
+    'controller obstacle cost off',
 }
 
 
@@ -54,6 +71,9 @@ class Experiment:
     :param settle: sim seconds kept after reaching (plots)
     :param mobile_base: the built-in goals are for an arm on a mobile base (True) or a fixed
         one (False)
+    :param mobile_timeout: default per-trial timeout on a mobile base, sim s (None: timeout)
+    :param needs_world: the experiment needs ``--world``; its built-in goals are the world's
+    :param variants: controller variants (:data:`VARIANTS`) run for the hierarchical mode
     """
 
     name: str
@@ -68,6 +88,9 @@ class Experiment:
     overrides: dict = field(default_factory=dict)
     settle: float = 0.3
     mobile_base: bool = False
+    needs_world: bool = False
+    mobile_timeout: Optional[float] = None
+    variants: tuple = ()
 
 
 def _push_goals(seed, robot, n_goals=2):
@@ -121,6 +144,13 @@ EXPERIMENTS = {
         config='mobile', modes=('hierarchical',), timeout=40.0,
         make_goals=lambda seed, robot: goals_mod.mobile_goals(10, seed, robot=robot),
         snapshot_trials=(0, 1), snapshot_every=0.25, mobile_base=True),
+    'obstacles': Experiment(
+        name='obstacles',
+        description='goals behind or beside the obstacles of a world file (--world), '
+                    'hierarchical MPPI with the controller\'s obstacle cost on and off',
+        config='fixed', modes=('hierarchical',), timeout=20.0, mobile_timeout=40.0,
+        make_goals=None, snapshot_trials=(0,), snapshot_every=0.2, needs_world=True,
+        variants=VARIANTS),
 }
 
 
@@ -264,12 +294,13 @@ def decimate(rec, every=5):
 def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, modes=None,
                    ros=False, timeout=None, snapshots=True, max_goals=None, overrides=None,
                    command=None, stream=None, runner_factory=None, record=False,
-                   settle=None):
+                   settle=None, world=None, variants=None):
     """Run an experiment and write its outputs.
 
-    :param name: ``compare``, ``push`` or ``mobile``
-    :param config: config file or ``fixed``/``mobile``/``iiwa`` (default: the experiment's)
-    :param goals_file: YAML goal file replacing the built-in set
+    :param name: ``compare``, ``push``, ``mobile`` or ``obstacles``
+    :param config: config file or ``fixed``/``mobile``/``iiwa`` (default: the experiment's;
+        ``obstacles``: the robot the world names)
+    :param goals_file: YAML goal file replacing the built-in set (``obstacles``: the world's)
     :param out_dir: output folder (default ``results/<name>``)
     :param seed: base seed (goal set and planner/controller noise)
     :param modes: modes to run (default: the experiment's)
@@ -285,20 +316,36 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
         experiment's); ``held_max_error_m`` is the largest position error over them
     :param record: write each trial to ``DIR/recordings/<mode>_<goal>.mcap`` (replay with
         ``hmppi view --replay FILE``); the trial's entry gains ``recording``
+    :param world: world file (a shipped name such as ``wall`` or a path): its obstacles go to
+        the sim, the planner and the controller of every trial (``world_file``); required by
+        ``obstacles``, optional for the others
+    :param variants: controller ablation variants run for the hierarchical mode (default: the
+        experiment's; ``obstacles``: both of :data:`VARIANTS`)
     :returns: the ``results.json`` content as a dict
     """
     if name not in EXPERIMENTS:
         raise ValueError(f'unknown experiment "{name}"; choose from '
                          f'{", ".join(sorted(EXPERIMENTS))}')
     exp = EXPERIMENTS[name]
-    config = config or exp.config
+    obstacle_world = world_path = None
+    if world:
+        world_path = str(resolve_world(world))
+        obstacle_world = load_world(world_path)      # WorldFileError: a clear message, exit 2
+    elif exp.needs_world:
+        raise ValueError(f'experiment {name} needs --world FILE (a shipped world: '
+                         f'{", ".join(shipped_worlds())}, or a path to a world YAML)')
+    config = config or _world_config(obstacle_world) or exp.config
     modes = tuple(modes or exp.modes)
-    timeout = float(timeout or exp.timeout)
     merged = {k: dict(v) for k, v in exp.overrides.items()}
+    if world_path:
+        for node in ('hmppi_sim', 'hmppi_planner', 'hmppi_controller'):
+            merged.setdefault(node, {})['world_file'] = world_path
     for node, params in (overrides or {}).items():
         merged.setdefault(node, {}).update(params)
-    sim_cfg = load_configs(config, merged)[0]
+    sim_cfg, _, ctrl_cfg = load_configs(config, merged)
     robot = robot_of(sim_cfg, str(config))
+    timeout = float(timeout or (exp.mobile_timeout if robot.mobile and exp.mobile_timeout
+                                else exp.timeout))
     urdf = None
     if record:   # the URDF every recording carries (the sim config's arm_mount shapes it)
         from ..sim import assets
@@ -307,6 +354,8 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
         goal_list = goals_mod.load_goals(goals_file)
         if exp.expand is not None:
             goal_list = exp.expand(goal_list)
+    elif exp.needs_world:
+        goal_list = world_goals(obstacle_world, robot)
     else:
         if robot.mobile != exp.mobile_base:
             raise ValueError(f'experiment {name}: the built-in goals are for an arm on '
@@ -321,6 +370,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
         goal_list = goal_list[:max_goals]
         if name == 'push':
             snap_idx = _push_snapshot_index(goal_list)
+    arms = run_arms(modes, exp.variants if variants is None else variants)
     out = Path(out_dir or Path('results') / name)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -335,41 +385,50 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
 
             def runner_factory(cfg, mode, ovr, sd):
                 return LockstepRunner(cfg, mode, ovr, sd)
-    runners = {m: runner_factory(config, m, merged, seed) for m in modes}
+    arm_overrides = {label: variant_overrides(merged, variant, ctrl_cfg)
+                     for label, (_, variant) in arms.items()}
+    runners = {label: runner_factory(config, mode, arm_overrides[label], seed)
+               for label, (mode, _) in arms.items()}
     mobile = any(getattr(r, 'mobile', False) for r in runners.values())
 
-    progress = Progress(len(goal_list) * len(modes), name, stream)
-    trials, records = [], {m: [] for m in modes}
+    progress = Progress(len(goal_list) * len(arms), name, stream)
+    trials, records = [], {label: [] for label in arms}
     strips = []
     index = 0
     try:
         for gi, goal in enumerate(goal_list):
-            for mode in modes:
-                label = f'{mode} {goal.name}'
-                progress.begin(index, label)
+            for label, (mode, variant) in arms.items():
+                text = f'{label} {goal.name}'
+                progress.begin(index, text)
                 snap_dir = None
                 if snapshots and gi in snap_idx:
-                    snap_dir = out / 'snapshots' / 'frames' / f'{mode}_{gi}'
+                    snap_dir = out / 'snapshots' / 'frames' / f'{_safe(label)}_{gi}'
                     if snap_dir.exists():
                         shutil.rmtree(snap_dir)
-                rec = runners[mode].run(goal, timeout=timeout, trial_index=gi,
-                                        settle=exp.settle if settle is None else settle,
-                                        snapshot_every=exp.snapshot_every if snap_dir else None,
-                                        snapshot_dir=snap_dir,
-                                        camera=camera_for(name, goal, mobile, robot))
+                rec = runners[label].run(goal, timeout=timeout, trial_index=gi,
+                                         settle=exp.settle if settle is None else settle,
+                                         snapshot_every=exp.snapshot_every if snap_dir else None,
+                                         snapshot_dir=snap_dir,
+                                         camera=camera_for(name, goal, mobile, robot))
                 result = rec.metrics()
                 result.update(motion_entry(rec, result, mobile))
                 result['failure'] = classify_failure(rec, result)
                 result['trial_wall_s'] = rec.info.get('wall_s')
+                result.setdefault('collisions', 0)
+                result.setdefault('min_clearance_m', None)
+                if variant is not None:
+                    result['variant'] = variant
+                    result['controller_costs'] = list(
+                        arm_overrides[label]['hmppi_controller']['costs'])
                 rec.result = result
                 entry = trial_entry(name, goal, result)
                 if record:
-                    entry['recording'] = _record_trial(out, mode, gi, goal, rec, robot, urdf)
+                    entry['recording'] = _record_trial(out, label, gi, goal, rec, robot, urdf)
                 trials.append(entry)
-                progress.end(index, label, result)
+                progress.end(index, text, result)
                 if snap_dir is not None and rec.snapshots:
-                    strips.append(_write_strip(out, name, mode, gi, goal, rec))
-                records[mode].append(decimate(rec))
+                    strips.append(_write_strip(out, name, label, gi, goal, rec))
+                records[label].append(decimate(rec))
                 index += 1
     finally:
         for r in runners.values():
@@ -378,17 +437,119 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
                 close()
 
     shutil.rmtree(out / 'snapshots' / 'frames', ignore_errors=True)
-    summary = rp.make_summary(trials, records)
+    if any(v is not None for _, v in arms.values()):
+        summary = variant_summary(trials, records, arms)
+    else:
+        summary = rp.make_summary(trials, records)
     meta = {'command': command, 'config': str(config), 'goals_file': goals_file,
-            'seed': seed, 'modes': list(modes), 'timeout_s': timeout, 'ros': bool(ros),
-            'overrides': merged, 'commit': rp.git_commit(), 'machine': rp.machine_info(),
-            'runner': 'ros' if ros else 'lockstep',
-            'rates_hz': _rates(runners)}
+            'goals_source': (f'the world file\'s {len(goal_list)} goals'
+                             if exp.needs_world and not goals_file else None),
+            'world_file': world_path, 'seed': seed, 'modes': list(modes),
+            'variants': {label: v for label, (_, v) in arms.items() if v is not None},
+            'timeout_s': timeout, 'ros': bool(ros), 'overrides': merged,
+            'commit': rp.git_commit(), 'machine': rp.machine_info(),
+            'runner': 'ros' if ros else 'lockstep', 'rates_hz': _rates(runners)}
+    if obstacle_world is not None:
+        meta['world'] = {'source': world_path, 'description': obstacle_world.description,
+                         'robot': obstacle_world.robot,
+                         'obstacles': [o.to_dict() for o in obstacle_world.obstacles]}
     rp.write_results(out, name, trials, summary, meta)
     figures = _write_plots(out, name, records, trials)
     _write_report(out, exp, trials, summary, meta, figures, strips)
     return {'trials': trials, 'summary': summary, 'meta': meta, 'figures': figures,
             'strips': strips}
+
+
+def _safe(text):
+    """``text`` with every character but letters, digits, ``-`` and ``_`` replaced by ``_``."""
+    return ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(text))
+
+
+def shipped_worlds():
+    """Names of the shipped world files (``worlds/*.yaml``)."""
+    return sorted(p.stem for p in worlds_dir().glob('*.yaml'))
+
+
+def _world_config(world):
+    """The node config of the robot a world names (``fixed``, ``mobile``, ...), or None."""
+    return None if world is None else world.robot
+
+
+def world_goals(world, robot):
+    """A world's built-in goals (its ``goals`` entries, goal-file format) as :class:`Goal`.
+
+    :param world: :class:`~hmppi_ros.core.world.ObstacleWorld`
+    :param robot: the robot description the trials run on (checked against the world's)
+    :raises ValueError: the world has no goals, or was laid out for another robot
+    """
+    if world.robot is not None and world.robot != robot.name:
+        raise ValueError(f'{world.source}: its goals are laid out for robot "{world.robot}", '
+                         f'the config runs "{robot.name}"; give --config {world.robot} or '
+                         '--goals FILE')
+    if not world.goals:
+        raise ValueError(f'{world.source}: the world has no built-in goals; give --goals FILE')
+    return goals_mod.parse_goals([dict(g) for g in world.goals], f'{world.source}: goals')
+
+
+def run_arms(modes, variants):
+    """The runs of every goal: ``{label: (mode, variant)}`` in run order.
+
+    Controller variants (:data:`VARIANTS`) only exist where there is a controller: the
+    hierarchical mode gets one run per variant, labelled ``hierarchical/<variant>``; the
+    single-level modes run once.
+
+    :param modes: modes to run
+    :param variants: controller variants (empty: none)
+    """
+    out = {}
+    for mode in modes:
+        if mode == 'hierarchical' and variants:
+            for v in variants:
+                if v not in VARIANTS:
+                    raise ValueError(f'unknown variant {v!r}; choose from '
+                                     f'{", ".join(VARIANTS)}')
+                out[f'{mode}/{v}'] = (mode, v)
+        else:
+            out[mode] = (mode, None)
+    return out
+
+
+def variant_overrides(merged, variant, ctrl_cfg):
+    """The config overrides of one run: the experiment's plus its variant's.
+
+    ``controller_obstacle_on`` lists ``obstacle`` in the controller's costs (added if the
+    config lacks it), ``controller_obstacle_off`` removes it; the planner is the same in both.
+
+    :param merged: ``{node: {param: value}}`` of the experiment
+    :param variant: a :data:`VARIANTS` name or None
+    :param ctrl_cfg: the controller config those overrides give (its ``costs``)
+    """
+    out = {k: dict(v) for k, v in merged.items()}
+    if variant is None:
+        return out
+    costs = [c for c in ctrl_cfg.costs if c != 'obstacle']
+    if variant == 'controller_obstacle_on':
+        costs.append('obstacle')
+    out.setdefault('hmppi_controller', {})['costs'] = costs
+    return out
+
+
+def variant_summary(trials, records, arms):
+    """Per-run aggregates when the runs are variants: ``{label: {...}}`` plus ``variants``.
+
+    :param trials: all trial entries
+    :param records: ``{label: [TrialRecord]}``
+    :param arms: ``{label: (mode, variant)}``
+    """
+    out = {}
+    for label, (mode, variant) in arms.items():
+        sel = [t for t in trials if t['mode'] == mode and t.get('variant') == variant]
+        s = rp.summarize_mode(sel, records.get(label))
+        s['mode'] = mode
+        s['variant'] = variant
+        out[label] = s
+    out['variants'] = {label: v for label, (_, v) in arms.items() if v is not None}
+    return out
 
 
 def _record_trial(out, mode, index, goal, rec, robot, urdf):
@@ -403,8 +564,7 @@ def _record_trial(out, mode, index, goal, rec, robot, urdf):
     :param urdf: the robot's URDF text (``/robot_description``)
     """
     from .recording import write_trial
-    safe = ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(goal.name))
-    rel = Path('recordings') / f'{mode}_{index:02d}_{safe}.mcap'
+    rel = Path('recordings') / f'{_safe(mode)}_{index:02d}_{_safe(goal.name)}.mcap'
     write_trial(out / rel, rec, robot, urdf)
     return str(rel)
 
@@ -425,13 +585,13 @@ def _write_strip(out, name, mode, gi, goal, rec):
     folder = out / 'snapshots'
     kept = []
     for i, (t, png, cap) in enumerate(frames):
-        dst = folder / f'{name}_{mode}_{gi}_{i + 1}.png'
+        dst = folder / f'{name}_{_safe(mode)}_{gi}_{i + 1}.png'
         shutil.copyfile(png, dst)
         kept.append((t, str(dst), cap))
     title = FIGURES.get((name, mode), f'{name} {mode}')
     ok = rec.result.get('success')
     title = f'{title}: {goal.name} ({"reached" if ok else "not reached"})'
-    strip = folder / f'{name}_{mode}_{gi}_strip.png'
+    strip = folder / f'{name}_{_safe(mode)}_{gi}_strip.png'
     rp.snapshot_strip(kept, strip, title)
     shutil.rmtree(Path(frames[0][1]).parent, ignore_errors=True)
     return {'mode': mode, 'goal': goal.name, 'strip': str(strip), 'frames': kept,
@@ -467,6 +627,15 @@ def _write_plots(out, name, records, trials):
                     sel, out / f'ee_error_push_{direction}_all.png',
                     f'EE error vs time, all {direction} pushes', show_deviation=True)
         figs['push_summary'] = plot_push_summary(trials, out / 'push_success.png')
+    elif name == 'obstacles':
+        recs = [r for m in modes for r in records[m]]
+        figs['errors_all'] = rp.plot_errors(recs, out / 'ee_error_all_goals.png',
+                                            'EE error vs time, obstacle goals, all runs',
+                                            show_deviation=True)
+        figs['obstacles'] = plot_obstacle_summary(trials, out / 'obstacle_collisions.png')
+        if mobile_records(recs):
+            figs['base_path'] = rp.plot_base_paths(recs, out / 'base_path.png',
+                                                   'Mobile base: top view')
     elif name == 'mobile':
         recs = [r for m in modes for r in records[m]]
         figs['base_path'] = rp.plot_base_paths(recs, out / 'base_path.png',
@@ -564,6 +733,12 @@ def _mode_rows(summary, modes):
                 + [f(get(m, 'torque_rms', 'median'), 'N m') for m in modes])
     rows.append(['max EE distance to reference, median']
                 + [f(get(m, 'max_deviation_m', 'median'), 'm') for m in modes])
+    rows.append(['collision steps, total (trials with any)']
+                + [f'{_count(get(m, "collisions", "total"))} '
+                   f'({_count(get(m, "collisions", "trials_with"))})' for m in modes])
+    rows.append(['min clearance to a forbidden obstacle, min over trials']
+                + [f(None if get(m, 'min_clearance_m', 'min') is None
+                     else get(m, 'min_clearance_m', 'min') * 100.0, 'cm') for m in modes])
     return rows
 
 
@@ -572,7 +747,7 @@ def _trial_rows(trials):
     f = rp.fmt
     rows = []
     for t in trials:
-        rows.append([t['goal'], t['mode'], 'yes' if t['success'] else 'no',
+        rows.append([t['goal'], run_label(t), 'yes' if t['success'] else 'no',
                      f(t['time_to_goal_s'], 's'),
                      f(t['final_position_error_m'] * 100.0, 'cm'),
                      f(t['final_orientation_error_rad'], 'rad'),
@@ -581,14 +756,19 @@ def _trial_rows(trials):
                      f(t['path_length_m'], 'm'), f(t.get('path_ratio')),
                      f(t.get('base_path_ratio')), f(t.get('rms_joint_jerk'), 'rad/s^3'),
                      f(t['torque_rms'], 'N m'),
-                     f(t['compute_ms_median'], 'ms'), t.get('failure') or '-'])
+                     f(t['compute_ms_median'], 'ms'), _count(t.get('collisions')),
+                     f(None if t.get('min_clearance_m') is None
+                       else t['min_clearance_m'] * 100.0, 'cm'),
+                     t.get('failure') or '-'])
     return rows
 
 
 def _write_report(out, exp, trials, summary, meta, figures, strips):
     """Write ``report.md`` for one experiment."""
     f = rp.fmt
-    modes = [m for m in rp.MODE_ORDER if m in summary]
+    labels = (summary.get('variants') or {})
+    modes = ([m for m in summary if isinstance(summary[m], dict) and 'trials' in summary[m]]
+             if labels else [m for m in rp.MODE_ORDER if m in summary])
     lines = [f'# Experiment `{exp.name}`', '', exp.description + '.', '']
     lines += [f'- Command: `{meta.get("command") or "hmppi experiment " + exp.name}`',
               f'- Runner: {meta["runner"]} (sim time; physics {meta["rates_hz"].get("physics")} '
@@ -599,20 +779,23 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               '- Config overrides on top of the file: '
               + (', '.join(f'`{node}.{k}={v}`' for node, params in meta['overrides'].items()
                            for k, v in params.items()) or 'none'),
-              f'- Goals: {meta.get("goals_file") or "built-in seeded set"}; '
+              f'- World: {_world_text(meta)}',
+              f'- Goals: {meta.get("goals_file") or _builtin_goals_text(meta)}; '
               f'{len({t["goal"] for t in trials})} goals x {len(modes)} modes = {len(trials)} '
               'trials',
               f'- Machine: {_machine_text(meta["machine"])}. Wall-clock compute times are '
               'pessimistic on this shared 2-core CPU (other jobs run beside it); sim-time '
               'results are not affected.',
               '', '## Modes', '']
-    lines += [f'- `{m}`: {rp.MODE_TEXT[m]}' for m in modes] + ['']
+    lines += [f'- `{m}`: {_run_text(m, labels)}' for m in modes] + ['']
     if exp.name == 'compare':
         lines += _compare_section(summary, modes, meta)
     elif exp.name == 'push':
         lines += _push_section(trials, summary, modes)
     elif exp.name == 'mobile':
         lines += _mobile_section(summary, modes)
+    elif exp.name == 'obstacles':
+        lines += _obstacles_section(trials, summary, modes, meta)
     lines += ['', '## Per mode', '', rp.md_table(['metric'] + modes, _mode_rows(summary, modes)),
               '']
     lines += ['## Figures', '']
@@ -629,13 +812,14 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
               rp.md_table(['goal', 'mode', 'reached', 'time to goal', 'final pos err',
                            'final ori err', 'max dev. from ref', 'recovery', 'EE path',
                            'path ratio', 'base path ratio', 'RMS jerk', 'torque RMS',
-                           'compute median', 'failure'], _trial_rows(trials)),
+                           'compute median', 'collision steps', 'min clearance', 'failure'],
+                          _trial_rows(trials)),
               '']
     failures = [t for t in trials if not t['success']]
     if failures:
         kinds = {}
         for t in failures:
-            kinds.setdefault((t['mode'], t.get('failure')), []).append(t['goal'])
+            kinds.setdefault((run_label(t), t.get('failure')), []).append(t['goal'])
         lines += ['## Failures', '']
         lines += [f'- {m}: {k} x{len(v)} ({", ".join(v[:8])}{" ..." if len(v) > 8 else ""})'
                   for (m, k), v in sorted(kinds.items(), key=lambda kv: str(kv[0]))]
@@ -784,3 +968,137 @@ def _mobile_section(summary, modes):
             rp.md_table(['mode', 'reached', 'time to goal (median)', 'base path (median)',
                          'goal distance from start hand (median)', 'path ratio (median)',
                          'base path ratio (median)'], rows), '']
+
+
+# --------------------------------------------------------------------------------------------
+# obstacles (issue 11)
+
+def run_label(trial):
+    """The run a trial belongs to: its mode, or ``mode/variant`` in an ablation.
+
+    :param trial: a ``results.json`` trial entry
+    """
+    v = trial.get('variant')
+    return trial['mode'] if not v else f'{trial["mode"]}/{v}'
+
+
+def _count(x):
+    """An integer count (or None) as text."""
+    return 'n/a' if x is None else str(int(x))
+
+
+def _run_text(label, variants):
+    """What a run is, for report.md: its mode's text, plus its variant's."""
+    mode, _, variant = label.partition('/')
+    text = rp.MODE_TEXT.get(mode, mode)
+    if variant:
+        text += ' Variant: ' + VARIANT_TEXT.get(variant, variant) + '.'
+    return text
+
+
+def _world_text(meta):
+    """The world line of report.md."""
+    w = meta.get('world')
+    if not w:
+        return 'none (no obstacles; collisions 0, min clearance n/a)'
+    names = ', '.join(f'{o["name"]} ({o["type"]}'
+                      + (', contact allowed' if o.get('contact') == 'allowed' else '') + ')'
+                      for o in w['obstacles'])
+    return (f'`{w["source"]}`' + (f': {w["description"]}' if w.get('description') else '')
+            + f'; obstacles {names}; PyBullet renders them in the snapshots (forbidden '
+            'red-brown, contact allowed grey)')
+
+
+def _builtin_goals_text(meta):
+    """Where the built-in goals came from (the world file's, or the seeded set)."""
+    return meta.get('goals_source') or 'built-in seeded set'
+
+
+def _obstacles_section(trials, summary, modes, meta):
+    """The ablation table: success and collisions per run, and per goal."""
+    f = rp.fmt
+
+    def clearance(x):
+        return f(None if x is None else x * 100.0, 'cm')
+
+    rows = []
+    for m in modes:
+        s = summary[m]
+        col = s.get('collisions') or {}
+        rows.append([m, rp.pct(s['successes'], s['trials']),
+                     f((s.get('time_to_goal_s') or {}).get('median'), 's'),
+                     _count(col.get('total')), _count(col.get('trials_with')),
+                     clearance((s.get('min_clearance_m') or {}).get('min')),
+                     clearance((s.get('min_clearance_m') or {}).get('median'))])
+    goals = list(dict.fromkeys(t['goal'] for t in trials))
+    per_goal = []
+    for g in goals:
+        row = [g]
+        for m in modes:
+            sel = [t for t in trials if t['goal'] == g and run_label(t) == m]
+            row.append('; '.join(
+                f'{"reached" if t["success"] else "not reached"}, '
+                f'{_count(t.get("collisions"))} steps, {clearance(t.get("min_clearance_m"))}'
+                for t in sel) or '-')
+        per_goal.append(row)
+    pushed = any(t.get('pushes') for t in trials)
+    lines = ['## Obstacles: controller obstacle cost on vs off', '',
+             'The planner is the same in every run (its costs as in the config); the variants '
+             'differ only in the controller\'s `costs` list. A collision step is a physics step '
+             '(1 ms) with a robot-world contact that is not `contact: allowed`; the clearance is '
+             'PyBullet\'s closest distance between the robot\'s and the obstacles\' collision '
+             'meshes (sampled every 10 steps and on every step in contact, searched within '
+             '0.3 m).' + (' Each trial is pushed as its goal says (time after the goal\'s '
+                          'arrival).' if pushed else ''), '',
+             rp.md_table(['run', 'reached', 'time to goal (median)', 'collision steps (total)',
+                          'trials with collisions', 'min clearance (min)',
+                          'min clearance (median)'], rows), '',
+             rp.md_table(['goal'] + modes, per_goal), '']
+    if meta.get('ros'):
+        lines += ['Over ROS the sim node does not report its collision count: the fields are '
+                  'n/a (None) with a world.', '']
+    return lines
+
+
+def plot_obstacle_summary(trials, path):
+    """Bars per goal and run: collision steps and min clearance.
+
+    :param trials: trial entries
+    :param path: PNG path
+    """
+    plt = rp._pyplot()
+    goals = list(dict.fromkeys(t['goal'] for t in trials))
+    labels = list(dict.fromkeys(run_label(t) for t in trials))
+    colors = {'hierarchical/controller_obstacle_on': 'tab:blue',
+              'hierarchical/controller_obstacle_off': 'tab:purple'}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    x = np.arange(len(goals))
+    w = 0.8 / max(len(labels), 1)
+    for j, lab in enumerate(labels):
+        col, clr = [], []
+        for g in goals:
+            sel = [t for t in trials if t['goal'] == g and run_label(t) == lab]
+            col.append(sum(int(t.get('collisions') or 0) for t in sel))
+            c = [t['min_clearance_m'] for t in sel if t.get('min_clearance_m') is not None]
+            clr.append(100.0 * min(c) if c else 0.0)
+        color = colors.get(lab, rp.MODE_COLORS.get(lab.split('/')[0], 'k'))
+        axes[0].bar(x + j * w, col, w, color=color, label=lab)
+        axes[1].bar(x + j * w, clr, w, color=color)
+    for ax in axes:
+        ax.set_xticks(x + 0.4 - w / 2)
+        ax.set_xticklabels([str(g).replace('/', '\n') for g in goals], fontsize=7)
+        ax.grid(True, axis='y', alpha=0.3)
+    axes[0].set_ylabel('collision steps (1 ms each)')
+    axes[1].set_ylabel('min clearance to a forbidden obstacle [cm]')
+    axes[1].axhline(0.0, color='k', lw=0.8)
+    axes[0].legend(fontsize=7)
+    fig.suptitle('Obstacles: collisions and clearance per goal')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def mobile_records(records):
+    """True when the records come from a mobile base (the base moved)."""
+    return any(np.any(np.abs(r.series['base']) > 1e-6) for r in records)
