@@ -7,21 +7,25 @@ levels"): the planner should know how well the low level tracks its reference. C
 Why acceleration headroom (option b) and not the others:
 
 - Torque feasibility (``g(q) + M(q) qdd`` of eq. 1 against ``tau_max``) has nothing to act
-  on: in the lock-step runner the hierarchical stack's peak ``|tau| / tau_max`` over the ten
-  built-in goals is at most 0.25, so a torque bound with any sensible headroom costs nothing.
-  Core also has no batched rigid-body model: PyBullet recomputes the Panda's inertias from
-  its meshes, so the masses the model would need live only in the simulator.
-- The measured tracking error as feedback (option c) has to be the same in lock-step and over
-  ROS and changes what the planner plans from; that is the planner's and the nodes' business,
-  not a cost term's.
-- What limits tracking is the controller's own action bound ``a_c``
-  (``ControllerConfig.max_acceleration``, set by its impedance preset): Energy-MPPI follows
-  the reference only through its sampled accelerations (eq. 1's PD part holds the
-  controller's own desired state, not the reference), so a reference that asks for more than
-  ``a_c`` is followed late, and one that asks for all of ``a_c`` leaves nothing to take
-  back a lag or a push. With ``compliant`` (``a_c`` = 3 rad/s^2 against the planner's
-  5 rad/s^2 action bound) the hand's deviation from the reference is five times that of
-  ``medium``.
+  on: in the lock-step runner the hierarchical stack's peak ``|tau| / tau_max`` is 0.25 on the
+  built-in goals and 0.48 under 60 N pushes, so a torque bound with any sensible headroom is
+  zero. Core also has no batched rigid-body model: PyBullet recomputes the Panda's inertias
+  from its meshes, so the masses such a term needs live only in the simulator.
+- The measured tracking error as feedback (option c) changes what the planner plans from and
+  has to arrive the same way in lock-step and over ROS: the planner's and the nodes' business
+  (``docs/trackability.md`` gives the API it would need), not a cost term's.
+- The controller's action bound ``a_c`` (``ControllerConfig.max_acceleration``, set by its
+  impedance preset) is the one hard limit of the low level the planner can know from its own
+  config: Energy-MPPI clamps its samples to ``+-a_c`` and follows the reference only through
+  them (eq. 1's PD part holds the controller's own desired state), so a reference asking for
+  more than ``a_c`` cannot be followed on time, and one using all of it leaves nothing to take
+  back a lag or a push. The planner's own bound (5 rad/s^2) exceeds ``compliant``'s 3.
+
+Measured (lock-step, ``docs/trackability.md``): the term does what it says (the reference's
+accelerations stay within ``rho_a a_c``) but buys no tracking in this stack: the deviation
+from the reference is the controller's own (it grows within each 0.1 s planning period and
+falls four-fold with a lower controller temperature), and halving the planner's acceleration
+bound changes it by nothing, in free motion or under pushes. It is off by default.
 
 Cost per step ``h`` of the planner's rollout (eq. 4-5, the actions ``u_h = qdd_h``; a stage
 cost of eq. 19), over the arm joints ``j``::
@@ -40,9 +44,9 @@ construction; a call is a few elementwise passes over ``(n, K, W)`` planes.
 """
 
 import numpy as np
-import torch
 
 from .base import CostTerm, register_cost
+from ..config import IMPEDANCE
 
 
 def controller_bound(cfg):
@@ -53,7 +57,6 @@ def controller_bound(cfg):
         when ``impedance`` is empty
     :raises ValueError: an unknown preset or a bound that is not positive, naming the key
     """
-    from ..config import IMPEDANCE
     name = cfg.impedance
     if name:
         if name not in IMPEDANCE:
