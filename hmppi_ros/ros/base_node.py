@@ -19,7 +19,7 @@ from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.config import ConfigError
@@ -34,6 +34,15 @@ QOS_STREAM = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 # Low-rate messages where every sample matters (references, goals, diagnostics).
 QOS_RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                           reliability=ReliabilityPolicy.RELIABLE)
+# State that a late or restarted reader must still get: the newest sample is kept for it.
+QOS_LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: The down channel of the hierarchy: the planner's active goal for the controller's
+#: goal-aware cost terms (``task_pose``), geometry_msgs/PoseStamped in the world frame,
+#: :data:`QOS_LATCHED` (DESIGN §7).
+PLANNER_GOAL_TOPIC = 'hmppi_planner/goal'
 
 SPIN_TIMEOUT_S = 0.1
 
@@ -304,6 +313,82 @@ def guard_clock(node, guards):
 
     sub.callback = on_clock
     return True
+
+
+def world_label(name):
+    """Return how a ``world_file`` value reads in logs and diagnostics (``-`` for none).
+
+    :param name: the parameter value
+    """
+    return name or '-'
+
+
+def read_world(name):
+    """Load the world a ``world_file`` value names (a shipped name or a path); '' is none.
+
+    :param name: the parameter value
+    :returns: :class:`~hmppi_ros.core.world.ObstacleWorld` or None
+    :raises WorldFileError: unknown name, unreadable or invalid file
+    """
+    # Here, not at the top: core.world imports torch, which the tools using this module skip.
+    from ..core.world import load_world, resolve_world
+    return load_world(resolve_world(name)) if name else None
+
+
+class WorldParameter:
+    """Runtime changes of a node's ``world_file`` parameter: checked when set, applied after.
+
+    A value whose file does not load (unknown name, missing file, invalid entry) is refused
+    with the loader's reason and the current world stays. An accepted one is handed to
+    ``apply(world)`` (None: no obstacles) from the node's post-set callback, with the world
+    loaded at the check, so the file is read once.
+
+    :param node: the rclpy node, after its config parameters are declared
+    :param current: the ``world_file`` in force
+    :param apply: ``f(world)``; raise ``ValueError`` to report a world the node cannot use
+    """
+
+    def __init__(self, node, current, apply):
+        self.node = node
+        self.current = current
+        self.apply_world = apply
+        self.changes = 0
+        self._pending = None
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+
+        from ..core.world import WorldFileError
+        for p in params:
+            if p.name != 'world_file' or not isinstance(p.value, str):
+                continue   # a wrong type is the config binder's to refuse
+            try:
+                world = read_world(p.value)
+            except (WorldFileError, OSError, TypeError) as exc:
+                reason = (f'world_file {p.value!r} refused: {exc}; keeping '
+                          f'{world_label(self.current)!r}')
+                self.node.get_logger().error(reason)
+                return SetParametersResult(successful=False, reason=reason)
+            self._pending = (p.value, world)
+        return SetParametersResult(successful=True)
+
+    def apply(self, name):
+        """Use the world ``name`` names (call after ``world_file`` was set to it).
+
+        :param name: the new parameter value
+        """
+        if self._pending is not None and self._pending[0] == name:
+            world = self._pending[1]
+        else:
+            world = read_world(name)
+        self._pending = None
+        self.apply_world(world)
+        old, self.current = self.current, name
+        self.changes += 1
+        self.node.get_logger().info(
+            f'world_file {world_label(old)!r} -> {world_label(name)!r}: '
+            f'{0 if world is None else len(world)} obstacle(s)')
 
 
 def set_torch_threads(n=1):

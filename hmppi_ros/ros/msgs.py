@@ -28,6 +28,9 @@ from ..core.types import Reference, RobotState
 WORLD_FRAME = 'world'
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
+#: Frames a goal may name: the world, and frames that coincide with it here (RViz's fixed
+#: frame is often map; odom starts at the world origin on the mobile base). No TF is used.
+WORLD_FRAMES = ('', WORLD_FRAME, 'map', ODOM_FRAME)
 
 
 # --------------------------------------------------------------------------------------------
@@ -82,6 +85,33 @@ def check_goal(position, quaternion, tol=1e-3):
     if abs(n - 1.0) > tol:
         note = f'goal quaternion had norm {n:.4g}; normalised it'
     return p, q / n, note
+
+
+def goal_frame_problem(frame_id):
+    """Return why a goal in ``frame_id`` cannot be used, or None for a world frame.
+
+    :param frame_id: the goal's ``header.frame_id``
+    """
+    if frame_id in WORLD_FRAMES:
+        return None
+    return (f'frame "{frame_id}" is not the world frame (accepted: '
+            f'{", ".join(repr(f) for f in WORLD_FRAMES)}; no TF here)')
+
+
+def goal_from_pose(msg):
+    """Validate a goal ``PoseStamped``: world frame, finite values, a non-zero quaternion.
+
+    The checks the planner applies to ``goal_pose`` (:func:`goal_frame_problem`,
+    :func:`check_goal`), for every reader of a goal.
+
+    :param msg: ``geometry_msgs/PoseStamped``
+    :returns: ``(position (3,), unit quaternion (4,), note or None)``
+    :raises ValueError: with the reason
+    """
+    why = goal_frame_problem(msg.header.frame_id)
+    if why is not None:
+        raise ValueError(why)
+    return check_goal(*pose_arrays(msg))
 
 
 # --------------------------------------------------------------------------------------------
