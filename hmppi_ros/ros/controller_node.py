@@ -27,6 +27,18 @@ follows the task's schedule. The task's phase machine lives here; its state, and
 scores on the wrist sensor, go out on ``~/wipe_state`` (std_msgs/String, JSON, transient
 local), which the planner follows and ``hmppi task --wait`` reads. An empty ``wipe_task``
 cancels the task.
+
+The goal (issue 11, DESIGN §7): the planner's active goal arrives on ``hmppi_planner/goal``
+(geometry_msgs/PoseStamped, world frame, transient local, so a late or restarted controller
+gets the newest) and goes to the goal-aware cost terms (``task_pose``) through
+:meth:`~hmppi_ros.core.energy.EnergyController.set_goal`, checked as the planner checks
+``goal_pose`` (world frame, finite, non-zero quaternion; a bad one is rejected and counted, the
+current goal kept; an older stamp is ignored). Until the first goal arrives, goal-aware terms
+hold the hand pose of the first control cycle (the terms' own default is the world origin).
+``/diagnostics`` shows ``goal_received``, ``goal_position`` and ``goal_orientation``.
+
+Obstacles: ``world_file`` (set the same as the planner's; ``scripts/run.sh --world``) may be
+changed at run time; a file that does not load is refused with the reason, the world kept.
 """
 
 import json
@@ -46,14 +58,26 @@ from . import msgs
 from . import validation
 from . import viz
 from ..core.config import ControllerConfig
+from ..core.costs import CostTerm
 from ..core.description import load_robot
 from ..core.force import HybridForceLaw, WipeController
-from ..core.rotations import quat_to_matrix
+from ..core.rotations import matrix_to_quat, quat_to_matrix
 from ..core.task import task_from_text, TaskFileError
 from ..core.types import Reference
 from .ros_params import declare_config, default_sim_time
 
-LIVE = ('reference_timeout', 'state_timeout')
+LIVE = ('reference_timeout', 'state_timeout', 'world_file')
+GOAL_NONE = 'none'
+GOAL_HOLD = 'the hand pose at start (no goal from the planner yet)'
+GOAL_PLANNER = 'hmppi_planner/goal'
+
+
+def goal_aware(terms):
+    """Return the names of the cost terms that use the goal (they override ``set_goal``).
+
+    :param terms: the controller's :class:`~hmppi_ros.core.costs.CostTerm` list
+    """
+    return [t.name for t in terms if type(t).set_goal is not CostTerm.set_goal]
 
 
 def hold_reference(t, q, base=None):
@@ -76,7 +100,8 @@ class ControllerNode(bn.OrderedInputs, Node):
     def __init__(self):
         super().__init__('hmppi_controller')
         default_sim_time(self)
-        self.cfg, self.params = declare_config(self, ControllerConfig, live=LIVE)
+        self.cfg, self.params = declare_config(self, ControllerConfig, live=LIVE,
+                                               on_change=self.on_params)
         cfg = self.cfg
         bn.set_torch_threads(cfg.torch_threads)
         from ..core.computed_torque import make_computed_torque
@@ -110,7 +135,17 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.dropped_refs = 0
         self.last_info = {}
         self.gates = {'joint_states': validation.StampGate(), 'odom': validation.StampGate(),
-                      'reference_trajectory': validation.StampGate()}
+                      'reference_trajectory': validation.StampGate(),
+                      # Stamped 0 before the planner has a clock; never lose a goal to order.
+                      'goal': validation.StampGate(unstamped_ok=True, foreign_ok=True)}
+        self.goal = None          # (position, quaternion) handed to the goal-aware terms
+        self.goal_source = GOAL_NONE
+        self.goal_stamp = None
+        self.goals_received = 0
+        self.rejected_goals = 0
+        self.last_rejection = ''
+        self.goal_terms = goal_aware(self.ctrl.terms)
+        self.worlds = bn.WorldParameter(self, cfg.world_file, self.ctrl.set_world)
         self.clock = validation.ClockMonitor()
         self.throttle = validation.LogThrottle(1.0)
         self.jump_handle = bn.on_clock_jump_back(self, self.on_clock_back)
@@ -128,6 +163,9 @@ class ControllerNode(bn.OrderedInputs, Node):
         # Depth 1: only the newest plan matters; reliable, as the planner publishes.
         self.create_subscription(JointTrajectory, 'reference_trajectory', self.on_reference,
                                  bn.QOS_STREAM)
+        # The planner's goal (the down channel): transient local, the newest kept for us.
+        self.create_subscription(PoseStamped, bn.PLANNER_GOAL_TOPIC, self.on_goal,
+                                 bn.QOS_LATCHED)
         # Force tasks (docs/force.md): the task, the wrist sensor, the hand pose.
         self.wipe = None
         self.wipe_phase = None
@@ -147,7 +185,9 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.get_logger().info(
             f'{cfg.robot} Energy-MPPI, {cfg.num_samples} samples x {cfg.horizon} steps at '
             f'{cfg.rate:g} Hz (sim time); gains for a {1e3 * self.period:.1f} ms hold: kp '
-            f'{np.round(self.kp, 2).tolist()}, kd {np.round(self.kd, 3).tolist()}')
+            f'{np.round(self.kp, 2).tolist()}, kd {np.round(self.kd, 3).tolist()}; costs '
+            f'{list(self.ctrl.costs.names)} (goal-aware: {self.goal_terms or "none"}); world '
+            f'{bn.world_label(cfg.world_file)!r} ({self._obstacle_count()} obstacle(s))')
 
     # ----------------------------------------------------------------------------------------
     # Inputs.
@@ -186,6 +226,66 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.ref = ref
         self.ref_stamp = msgs.to_sec(msg.header.stamp)
         self.holding = False
+
+    def on_goal(self, msg):
+        """Hand the planner's goal (``hmppi_planner/goal``) to the goal-aware cost terms."""
+        try:
+            pos, quat, note = msgs.goal_from_pose(msg)
+        except ValueError as exc:
+            self.rejected_goals += 1
+            self.last_rejection = f'goal from {GOAL_PLANNER} rejected: {exc}'
+            self._warn_throttled(self.last_rejection + '; keeping the current goal')
+            return
+        if not self._in_order('goal', msg):
+            return
+        if note:
+            self.get_logger().warn(f'goal from {GOAL_PLANNER}: {note}')
+        self._set_goal(pos, quat, GOAL_PLANNER)
+        self.goal_stamp = msgs.to_sec(msg.header.stamp)
+        self.goals_received += 1
+        if self.goal_terms:
+            self.get_logger().info(f'goal from {GOAL_PLANNER}: position '
+                                   f'{np.round(pos, 4).tolist()} m, orientation '
+                                   f'{np.round(quat, 4).tolist()} for {self.goal_terms}')
+
+    def _set_goal(self, position, quaternion, source):
+        """Give the goal-aware cost terms a goal.
+
+        :param position: ``(3,)`` m, world
+        :param quaternion: ``(4,)`` unit, x y z w
+        :param source: where it came from (:data:`GOAL_PLANNER`, :data:`GOAL_HOLD`)
+        """
+        self.ctrl.set_goal(position, quaternion)
+        self.goal = (np.asarray(position, float), np.asarray(quaternion, float))
+        self.goal_source = source
+
+    def _hold_goal(self, state):
+        """Before the planner's first goal: goal-aware terms hold the current hand pose.
+
+        :param state: :class:`~hmppi_ros.core.types.RobotState`
+        """
+        import torch
+        kin = self.ctrl.kinematics
+        opts = {'dtype': self.ctrl.dtype, 'device': self.ctrl.device}
+        q = torch.as_tensor(np.asarray(state.q, float).reshape(1, -1), **opts)
+        base = (torch.as_tensor(np.asarray(state.base, float).reshape(1, 3), **opts)
+                if self.mobile else None)
+        pos, rot = kin.forward(q, base)
+        pos = pos[0].cpu().numpy().astype(float)
+        quat = matrix_to_quat(rot[0].cpu().numpy().astype(float))
+        self._set_goal(pos, quat, GOAL_HOLD)
+        self.get_logger().warn(f'no goal on {GOAL_PLANNER} yet: {self.goal_terms} hold the hand '
+                               f'at {np.round(pos, 4).tolist()} until one arrives')
+
+    def on_params(self, names):
+        """Apply accepted runtime parameter changes (``world_file``; timeouts are read live)."""
+        if 'world_file' in names:
+            self.worlds.apply(self.cfg.world_file)
+
+    def _obstacle_count(self):
+        """Return the number of obstacles the controller's collision terms keep clear of."""
+        world = getattr(self.ctrl, 'world', None)
+        return 0 if world is None else len(world)
 
     def on_task(self, msg):
         """Start (or with an empty message cancel) a force task from ``wipe_task``."""
@@ -318,6 +418,8 @@ class ControllerNode(bn.OrderedInputs, Node):
         if self.state_stale:
             self.get_logger().info('joint_states fresh again: commanding')
         self.state_stale = False
+        if self.goal is None and self.goal_terms and self.ctrl.kinematics is not None:
+            self._hold_goal(state)
         self._maybe_hold(now, state)
         try:
             cmd = self.ctrl.step(state)
@@ -375,7 +477,19 @@ class ControllerNode(bn.OrderedInputs, Node):
             'clock_stalled_s': self.clock.stalled_for(wall_now),
             'kp': self.kp,
             'kd': self.kd,
+            'goal_received': self.goal_source == GOAL_PLANNER,
+            'goal_source': self.goal_source,
+            'goals_received': self.goals_received,
+            'goal_stamp_s': -1.0 if self.goal_stamp is None else self.goal_stamp,
+            'goal_terms': ','.join(self.goal_terms) or '-',
+            'rejected_goals': self.rejected_goals,
+            'last_rejected_goal': self.last_rejection or '-',
+            'world_file': bn.world_label(self.cfg.world_file),
+            'obstacles': self._obstacle_count(),
         }
+        if self.goal is not None:
+            values['goal_position'] = self.goal[0]
+            values['goal_orientation'] = self.goal[1]
         values.update(self.win.stats('compute_ms'))
         values.update(self.win_latency.stats('latency_ms'))
         values.update(self.win_age.stats('state_age_ms'))
@@ -388,6 +502,10 @@ class ControllerNode(bn.OrderedInputs, Node):
                 'no reference yet' if self.ref_stamp is None else
                 f'reference_trajectory {ref_age:.2f} s old (timeout '
                 f'{self.cfg.reference_timeout:g} s)')
+        if self.goal_terms and self.goal_source != GOAL_PLANNER:
+            level = 'warn'
+            message += f'; no goal on {GOAL_PLANNER} yet ({", ".join(self.goal_terms)} hold the ' \
+                'start pose)'
         if self.js is None:
             level, message = 'warn', 'waiting for joint_states'
         elif self.state_stale:

@@ -33,6 +33,18 @@ second planner built with the ``wipe.costs`` list (``wipe_path`` instead of ``po
 per-step targets follow the task's phases as ``hmppi_controller/wipe_state`` reports them
 (:class:`~hmppi_ros.core.force.WipeSession`, follower); at the end the goal becomes a point
 above the path's end.
+
+The down channel (issue 11, DESIGN §7): the pose the planner's pose term aims at (the goal,
+or its closest reachable point) goes out on ``hmppi_planner/goal`` (geometry_msgs/PoseStamped,
+world frame, transient local, depth 1) whenever it changes: the default goal at start-up, a
+``goal_pose``, a goal parameter set, each phase of a wipe task (:func:`wipe_goal`) and its
+end, a cancelled task (the goal again), and after a clock jump back (same goal, new stamp).
+The controller hands it to its goal-aware cost terms (``task_pose``); a late or restarted
+controller gets the newest one from the topic's history.
+
+Obstacles: ``world_file`` (a shipped world name or a path) may be set at run time; the new
+world goes to the planner's collision terms (and the wipe planner's), a file that does not
+load is refused with the reason and the current world kept.
 """
 
 import copy
@@ -60,15 +72,14 @@ from ..core.task import task_from_text, TaskFileError
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
-# Frames a goal may name: the world, and frames that coincide with it here (RViz's fixed frame
-# is often map; odom starts at the world origin on the mobile base).
-WORLD_FRAMES = ('', 'world', 'map', 'odom')
+WORLD_FRAMES = msgs.WORLD_FRAMES
 EE_POSE_STALE_S = 0.5
 # No plan from a joint state older than this (sim s): its reference would be stale on arrival.
 STATE_STALE_S = 0.5
 # A rejected goal keeps the diagnostics at WARN for this long (wall s), so a monitor sees it.
 REJECTION_SHOWN_S = 5.0
-LIVE = ('goal_position', 'goal_orientation', 'goal_tolerance', 'goal_orientation_tolerance')
+LIVE = ('goal_position', 'goal_orientation', 'goal_tolerance', 'goal_orientation_tolerance',
+        'world_file')
 
 
 class GoalTracker:
@@ -123,6 +134,26 @@ class GoalTracker:
         return self.reached
 
 
+def wipe_goal(session):
+    """Return the goal pose of a started wipe task's phase: ``(position, quaternion)``.
+
+    Hover: above the path start (the goal the lock-step wipe gives its planner); descend and
+    settle: the path start with the tool on the table; stroke: the path end on the table. The
+    orientation is the task's tool-down rotation throughout. Between these points the stroke's
+    per-step targets are the wipe planner's, at its rate; the goal only changes with the phase.
+
+    :param session: :class:`~hmppi_ros.core.force.WipeSession` (started)
+    """
+    touch_z = session.task.table.height + session.tool_length
+    if session.phase == wipe_force.HOVER:
+        pos = session.hover
+    elif session.phase in (wipe_force.DESCEND, wipe_force.SETTLE):
+        pos = np.array([*session.start_xy, touch_z])
+    else:
+        pos = np.array([*session.end_xy, touch_z])
+    return np.asarray(pos, float), matrix_to_quat(session.rotation)
+
+
 class PlannerNode(bn.OrderedInputs, Node):
     """STORM planner loop on sim time, goal input, reference (or torque) output, diagnostics."""
 
@@ -162,6 +193,12 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.clock = validation.ClockMonitor()
         self.throttle = validation.LogThrottle(1.0)
         self.jump_handle = bn.on_clock_jump_back(self, self.on_clock_back)
+        self.worlds = bn.WorldParameter(self, cfg.world_file, self._use_world)
+        # The down channel: the active goal for the controller, kept for late joiners.
+        self.pub_goal = self.create_publisher(PoseStamped, bn.PLANNER_GOAL_TOPIC,
+                                              bn.QOS_LATCHED)
+        self.goals_published = 0
+        self.wipe = None
         # The default goal goes through the same checks as any other (reach, quaternion).
         self.set_goal(cfg.goal_position, cfg.goal_orientation, 'parameters', quiet=True)
 
@@ -190,7 +227,6 @@ class PlannerNode(bn.OrderedInputs, Node):
         # Reliable: a goal is sent once and must not be lost (RViz's tool publishes reliable).
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, bn.QOS_RELIABLE)
         # Force tasks: a second planner with the wipe cost list, a follower session.
-        self.wipe = None
         self.wipe_planner = None
         self.wipe_pending = None
         self.ee_latest = None
@@ -204,7 +240,8 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.get_logger().info(
             f'{cfg.robot} planner, {cfg.mode}, {cfg.num_samples} samples x {cfg.horizon} steps '
             f'at {cfg.rate:g} Hz (sim time); goal {self.goal[0].tolist()} '
-            f'{np.round(self.goal[1], 4).tolist()}')
+            f'{np.round(self.goal[1], 4).tolist()}; world '
+            f'{bn.world_label(cfg.world_file)!r} ({self._obstacle_count()} obstacle(s))')
 
     # ----------------------------------------------------------------------------------------
     # Inputs.
@@ -235,9 +272,9 @@ class PlannerNode(bn.OrderedInputs, Node):
     def on_goal(self, msg):
         """Validate and apply a goal from ``goal_pose`` (world frame)."""
         pos, quat = msgs.pose_arrays(msg)
-        if msg.header.frame_id not in WORLD_FRAMES:
-            self._reject('goal_pose', f'frame "{msg.header.frame_id}" is not the world frame '
-                         f'(accepted: {", ".join(repr(f) for f in WORLD_FRAMES)}; no TF here)')
+        why = msgs.goal_frame_problem(msg.header.frame_id)
+        if why is not None:
+            self._reject('goal_pose', why)
             return
         gate = self.gates['goal_pose']
         t = msgs.to_sec(msg.header.stamp)
@@ -267,6 +304,38 @@ class PlannerNode(bn.OrderedInputs, Node):
             self.tracker.ori_tol = self.cfg.goal_orientation_tolerance
         if {'goal_position', 'goal_orientation'} & set(names):
             self.set_goal(self.cfg.goal_position, self.cfg.goal_orientation, 'parameters')
+        if 'world_file' in names:
+            self.worlds.apply(self.cfg.world_file)
+
+    def _use_world(self, world):
+        """Hand a new obstacle world (None: none) to the planners' collision terms."""
+        for planner in (self.planner, self.wipe_planner):
+            if planner is not None:
+                planner.set_world(world)
+
+    def _obstacle_count(self):
+        """Return the number of obstacles the planner plans around."""
+        world = getattr(self.planner, 'world', None)
+        return 0 if world is None else len(world)
+
+    def _publish_active_goal(self):
+        """Publish the goal in force: the running task's phase target, else the goal's."""
+        if self.wipe is not None and self.wipe.started:
+            self.publish_goal(*wipe_goal(self.wipe))
+        else:
+            self.publish_goal()
+
+    def publish_goal(self, position=None, quaternion=None):
+        """Publish the active goal on ``hmppi_planner/goal`` (default: the planner's target).
+
+        :param position: ``(3,)`` m, world (None: the goal's reachable target)
+        :param quaternion: ``(4,)`` x y z w (None: the goal's)
+        """
+        pos = self.reach.target if position is None else position
+        quat = self.goal[1] if quaternion is None else quaternion
+        self.pub_goal.publish(msgs.pose_stamped(msgs.to_stamp(max(bn.sim_seconds(self), 0.0)),
+                                                pos, quat))
+        self.goals_published += 1
 
     def set_goal(self, position, quaternion, source, quiet=False):
         """Check a goal, hand it (or its closest reachable point) to the planner.
@@ -291,6 +360,8 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.goal = (pos, quat)
         self.reach = reach
         self.tracker.new_goal(None if quiet else bn.sim_seconds(self))
+        if self.wipe is None:   # a running task publishes its own (see _wipe_cycle)
+            self.publish_goal()
         if not reach.reachable:
             self.get_logger().warn(
                 f'goal from {source} is unreachable: {reach.reason}; going as close as it can, '
@@ -316,6 +387,7 @@ class PlannerNode(bn.OrderedInputs, Node):
         self.odom = None
         self.ee_time = None
         self.tracker.new_goal(None)
+        self._publish_active_goal()   # the same goal, stamped on the new clock
 
     # ----------------------------------------------------------------------------------------
     # Planning.
@@ -373,7 +445,9 @@ class PlannerNode(bn.OrderedInputs, Node):
     def on_task(self, msg):
         """A task from ``wipe_task``: plan its stroke (an empty message cancels it)."""
         if not msg.data.strip():
-            self.wipe = None
+            if self.wipe is not None:
+                self.wipe = None
+                self.publish_goal()   # back to the goal the task interrupted
             return
         try:
             task = task_from_text(msg.data, self.cfg.robot)
@@ -406,7 +480,10 @@ class PlannerNode(bn.OrderedInputs, Node):
         if not ses.started:
             self.wipe_pending = state   # applied once the session starts (next cycle)
             return
+        phase = ses.phase
         ses.apply_state(state)
+        if ses.phase != phase and not ses.finished:
+            self.publish_goal(*wipe_goal(ses))   # the next phase's target
         if ses.finished:
             end = np.array([*ses.end_xy, ses.hover_z])
             self.wipe = None
@@ -428,6 +505,7 @@ class PlannerNode(bn.OrderedInputs, Node):
             self.wipe_pending = None
             self.wipe_term.set_rotation(ses.rotation)
             self.wipe_planner.reset()
+            self.publish_goal(*wipe_goal(ses))     # above the path start, tool down
         tcp = pos + ses.tool_length * rot[:, 2]
         pts, base_pts = ses.targets(now, pos, tcp, self.wipe_term.step_times)
         self.wipe_term.set_targets(pts, base_pts, ses.base_yaw)
@@ -480,6 +558,9 @@ class PlannerNode(bn.OrderedInputs, Node):
             'clock_stalled_s': self.clock.stalled_for(wall_now),
             'mode': self.cfg.mode,
             'skipped_cycles': self.skipped,
+            'goals_published': self.goals_published,
+            'world_file': bn.world_label(self.cfg.world_file),
+            'obstacles': self._obstacle_count(),
         }
         values.update(bn.guard_values(self))
         if self.win.samples:
