@@ -32,6 +32,17 @@ local; ``hmppi task FILE``) puts its table into the world (replacing an earlier 
 string removes it), and while a table is present the wrist sensor is published on ``ft_sensor``
 (geometry_msgs/WrenchStamped, frame the description's ``ft_link``, every ``ft_sensor_every``
 physics steps: the load on the sensor, as a real wrist sensor reports it).
+
+Obstacles (issue 11, DESIGN §7): ``world_file`` (a shipped world name or a path;
+``scripts/run.sh --world``) puts its boxes and spheres into the world as static bodies, and
+every physics step counts contacts with the forbidden ones. ``/diagnostics`` reports
+``collisions`` (physics steps with a forbidden robot-world contact, since the world was set or
+the last ``~/reset``), ``min_clearance_m`` (smallest robot-obstacle distance seen, negative in
+penetration; ``inf`` when nothing came within the search radius or there are no obstacles),
+``obstacles`` and ``world_file``; a report with new collision steps is a WARN. ``world_file``
+may be set at run time: the obstacles are rebuilt (:meth:`~hmppi_ros.sim.world.World.
+set_obstacles`, the collision statistics restart); a file that does not load is refused with
+the reason and the current obstacles kept.
 """
 
 from collections import deque
@@ -77,7 +88,7 @@ COMMAND_WINDOW = 5
 MAX_AUTO_TIMEOUT_S = 1.0
 
 LIVE = ('command_timeout', 'hold_damping', 'max_push_force', 'max_push_duration',
-        'push.link', 'push.force', 'push.torque', 'push.duration')
+        'push.link', 'push.force', 'push.torque', 'push.duration', 'world_file')
 
 
 def hold_torque(world, damping, brake_rate=HOLD_BRAKE_RATE):
@@ -103,7 +114,8 @@ class SimNode(Node):
 
     def __init__(self):
         super().__init__('hmppi_sim')
-        self.cfg, self.params = declare_config(self, SimConfig, live=LIVE)
+        self.cfg, self.params = declare_config(self, SimConfig, live=LIVE,
+                                               on_change=self.on_params)
         self.robot = load_robot(self.cfg.robot)
         from ..sim.world import World  # pybullet loads here, after the parameters are valid
         self.world = World(self.cfg)
@@ -135,6 +147,8 @@ class SimNode(Node):
         self.tau_max = np.asarray(self.robot.tau_max, dtype=float)
         self.throttle = validation.LogThrottle(1.0)
         self.state = self.world.state()
+        self.worlds = bn.WorldParameter(self, self.cfg.world_file, self.world.set_obstacles)
+        self.collisions_logged = 0
 
         self.pub_clock = self.create_publisher(Clock, '/clock', bn.QOS_STREAM)
         self.pub_js = self.create_publisher(JointState, 'joint_states', bn.QOS_STREAM)
@@ -192,10 +206,22 @@ class SimNode(Node):
         self.get_logger().info(
             f'{self.cfg.robot} world ({self.robot.description}) at {self.cfg.physics_rate:g} Hz, '
             f'{"real time" if self.cfg.real_time else "as fast as possible"}, '
-            f'ee_pose every {self.pose_every} steps')
+            f'ee_pose every {self.pose_every} steps; world_file '
+            f'{bn.world_label(self.cfg.world_file)!r}: {self.obstacle_count()} obstacle(s)')
         self.get_logger().info('holding the arm (gravity compensation, damping, braking) '
                                'until the first torque command')
         self.publish_state()
+
+    def on_params(self, names):
+        """Apply accepted runtime parameter changes (``world_file``: rebuild the obstacles)."""
+        if 'world_file' in names:
+            self.worlds.apply(self.cfg.world_file)
+            self.collisions_logged = 0
+
+    def obstacle_count(self):
+        """Return the number of world-file obstacles in the world."""
+        obstacles = self.world.obstacles    # sim.obstacles.Obstacles, None without any
+        return 0 if obstacles is None else len(obstacles.world)
 
     # ----------------------------------------------------------------------------------------
     # Physics.
@@ -504,6 +530,8 @@ class SimNode(Node):
         rtf = (sim_now - self.win_sim0) / wall_dt
         cmd_rate, _ = self.win_cmds.rate()
         clip_steps = self.clip_steps_before + self.world.clip_count
+        contact = self.world.collision_summary()
+        clearance = contact['min_clearance_m']
         values = {
             'real_time_factor': rtf,
             'step_rate_hz': wall_rate,
@@ -524,6 +552,10 @@ class SimNode(Node):
             'pushes': self.pushes,
             'rejected_wrenches': self.rejected_wrenches,
             'sched_fifo': self.fifo,
+            'world_file': bn.world_label(self.cfg.world_file),
+            'obstacles': self.obstacle_count(),
+            'collisions': int(contact['collisions']),
+            'min_clearance_m': float('inf') if clearance is None else float(clearance),
         }
         values.update(self.win_steps.stats('step_compute_ms'))
         if self.mobile:
@@ -539,6 +571,12 @@ class SimNode(Node):
             else:
                 message += (f'; holding the arm: no torque command for '
                             f'{sim_now - self.last_cmd_sim:.2f} s')
+        if contact['collisions'] != self.collisions_logged:
+            if contact['collisions'] > self.collisions_logged:
+                level = validation.level_max(level, 'warn')
+                message += (f'; {contact["collisions"] - self.collisions_logged} physics steps '
+                            'in collision with the world')
+            self.collisions_logged = contact['collisions']
         if clip_steps > self.clip_steps_logged:
             message += f'; {clip_steps - self.clip_steps_logged} steps with clipped torques'
             self.clip_steps_logged = clip_steps
