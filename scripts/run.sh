@@ -5,7 +5,7 @@
 #                       [--goal X Y Z]
 #                       [--keep] [--timeout S] [--only sim,planner,controller] [--params FILE]
 #                       [--set NODE:NAME:=VALUE]... [--view] [--view-port N]
-#                       [--task FILE]
+#                       [--task FILE] [--world FILE]
 #
 # --single-level: STORM alone sends torques at its own rate (mode single_level, the report's
 # baseline), no controller; with --at-1khz (mode single_level_1khz) it publishes its
@@ -22,6 +22,12 @@
 # --task FILE runs a wipe task (DESIGN §7 task file or a built-in name, tasks/) on the stack
 # with `hmppi task FILE --wait`: exits 0 when the task completes within tolerance, 1 when it
 # ends out of tolerance, 2 on timeout (--timeout S: wall seconds, default the task's + 60).
+# --world FILE puts a world file's obstacles (DESIGN §7: boxes and spheres) into the sim and
+# hands the same file to the planner and the controller (world_file on all three nodes): a
+# shipped world by name (wall, shelf, table, mobile_wall, mobile_table: worlds/) or a path.
+# Planner and controller plan around it only where `obstacle` is in their `costs` list (the
+# params file, or --set NODE:costs:=[...,obstacle]); the sim counts collisions either way and
+# reports collisions and min_clearance_m in /diagnostics.
 # --view also starts `hmppi view` (a 3-D view in the browser, http://127.0.0.1:8080 or
 # --view-port N; its URL is printed) and keeps the stack running until Ctrl-C, as --keep.
 set -eo pipefail
@@ -42,6 +48,7 @@ sets=()
 view=0
 view_port=8080
 task=""
+world=""
 while [ $# -gt 0 ]; do
   case "$1" in
     fixed|mobile|iiwa) robot="$1" ;;
@@ -63,6 +70,9 @@ while [ $# -gt 0 ]; do
     --view) view=1; keep=1 ;;
     --task) [ $# -ge 2 ] || { echo "[run] --task needs FILE" >&2; exit 64; }
       task="$2"; shift ;;
+    --world) [ $# -ge 2 ] || { echo "[run] --world needs FILE (or a name in worlds/)" >&2
+        exit 64; }
+      world="$2"; shift ;;
     --view-port) [ $# -ge 2 ] || { echo "[run] --view-port needs N" >&2; exit 64; }
       [[ "$2" =~ ^[0-9]+$ ]] || { echo "[run] --view-port: not a port: $2" >&2; exit 64; }
       view_port="$2"; view=1; keep=1; shift ;;
@@ -84,6 +94,20 @@ if [ -z "$params" ]; then
   [ -f "$root/config/${robot}_base.yaml" ] && params="$root/config/${robot}_base.yaml"
 fi
 [ -f "$params" ] || { echo "[run] no such params file: $params" >&2; exit 64; }
+if [ -n "$world" ]; then
+  # A path is made absolute (the nodes run in the repository root); a name must be shipped.
+  if [ -f "$world" ]; then
+    world="$(cd "$(dirname "$world")" && pwd)/$(basename "$world")"
+  elif [[ "$world" != */* && "$world" != *.yaml && "$world" != *.yml ]] &&
+       [ -f "$root/worlds/$world.yaml" ]; then
+    :
+  else
+    shipped="$(cd "$root/worlds" && ls -- *.yaml 2>/dev/null | sed 's/[.]yaml$//' | paste -sd ' ')"
+    echo "[run] --world: no such world file or shipped world: $world (shipped: $shipped)" >&2
+    exit 64
+  fi
+  # The nodes read and check the file itself (a malformed one: exit 2 with the reason).
+fi
 user_timeout="$timeout"
 if [ -z "$timeout" ]; then
   # A mobile base drives first: give it longer (the robot description says whether it has one).
@@ -139,6 +163,12 @@ if [ "$single" = 1 ]; then
   fi
   only="${only//,controller/}"; only="${only//controller,/}"
   [ "$only" = controller ] && only=""
+fi
+if [ -n "$world" ]; then
+  # Quoted for the ROS parameter parser: a world_file is always a string.
+  sim_args+=(-p "world_file:='$world'")
+  planner_args+=(-p "world_file:='$world'")
+  controller_args+=(-p "world_file:='$world'")
 fi
 if [ ${#goal[@]} -eq 3 ]; then
   planner_args+=(-p "goal_position:=[$(float "${goal[0]}"), $(float "${goal[1]}"), $(float "${goal[2]}")]")
@@ -199,6 +229,7 @@ mode=hierarchical; [ "$single" = 1 ] && mode=single_level
 [ "$at1k" = 1 ] && mode=single_level_1khz
 echo "[run] $robot robot, $mode, nodes: ${names[*]} (pids ${pids[*]})"
 echo "[run] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
+[ -n "$world" ] && echo "[run] world: ${world#"$root"/} (world_file of every node)"
 echo "[run] logs in ${logdir#"$root"/}; watch with: scripts/echo.sh ee_pose"
 
 status_args=()
