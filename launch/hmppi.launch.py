@@ -6,6 +6,9 @@ starts the same three executables. Arguments:
 - ``robot``: ``fixed`` (default), ``mobile``, ``iiwa`` or any robot with a ``config/ROBOT.yaml``
   (``fixed`` and ``mobile`` read ``config/fixed_base.yaml`` / ``config/mobile_base.yaml``);
 - ``params``: a params file instead of the robot's;
+- ``world``: a world file (DESIGN §7; a shipped name such as ``wall``, or a path) for all
+  three nodes' ``world_file``, as ``scripts/run.sh --world``; empty (default): the params
+  file's;
 - ``view``: ``true`` also starts ``hmppi view`` (the browser view, ``view_port``, 8080);
 - ``tf``: ``true`` (default) starts ``robot_state_publisher`` with the simulator's URDF, which
   turns ``joint_states`` into ``/tf`` (the nodes publish no ``/tf``: ``tf2_msgs`` is not on
@@ -42,10 +45,13 @@ def params_file(context):
 
 
 def nodes(context):
-    """One Node per executable, all with the same params file."""
-    params = params_file(context)
+    """One Node per executable, all with the same params file (and ``world``, if given)."""
+    params = [params_file(context)]
+    world = LaunchConfiguration('world').perform(context)
+    if world:
+        params.append({'world_file': world})
     return [Node(package='hmppi_ros', executable=exe, name=exe, output='screen',
-                 parameters=[params]) for exe in EXECUTABLES]
+                 parameters=params) for exe in EXECUTABLES]
 
 
 def state_publisher(context):
@@ -67,6 +73,9 @@ def generate_launch_description():
                               description='fixed, mobile, iiwa or a config/ROBOT.yaml name'),
         DeclareLaunchArgument('params', default_value='',
                               description='params file (default: the robot\'s)'),
+        DeclareLaunchArgument('world', default_value='',
+                              description='world file (a name in worlds/ or a path) for '
+                              'every node\'s world_file; empty: the params file\'s'),
         DeclareLaunchArgument('view', default_value='false',
                               description='also start hmppi view (browser 3-D view)'),
         DeclareLaunchArgument('view_port', default_value='8080',
