@@ -86,14 +86,6 @@ while [ $# -gt 0 ]; do
   esac
   shift
 done
-source "$root/scripts/setup.sh"
-set +e  # from here on we look at exit codes ourselves
-cd "$root"
-if [ -z "$params" ]; then
-  params="$root/config/${robot}.yaml"
-  [ -f "$root/config/${robot}_base.yaml" ] && params="$root/config/${robot}_base.yaml"
-fi
-[ -f "$params" ] || { echo "[run] no such params file: $params" >&2; exit 64; }
 if [ -n "$world" ]; then
   # A path is made absolute (the nodes run in the repository root); a name must be shipped.
   if [ -f "$world" ]; then
@@ -108,6 +100,14 @@ if [ -n "$world" ]; then
   fi
   # The nodes read and check the file itself (a malformed one: exit 2 with the reason).
 fi
+source "$root/scripts/setup.sh"
+set +e  # from here on we look at exit codes ourselves
+cd "$root"
+if [ -z "$params" ]; then
+  params="$root/config/${robot}.yaml"
+  [ -f "$root/config/${robot}_base.yaml" ] && params="$root/config/${robot}_base.yaml"
+fi
+[ -f "$params" ] || { echo "[run] no such params file: $params" >&2; exit 64; }
 user_timeout="$timeout"
 if [ -z "$timeout" ]; then
   # A mobile base drives first: give it longer (the robot description says whether it has one).

@@ -16,6 +16,9 @@ discovery; waits are on messages and diagnostics, never fixed sleeps.
 """
 
 import math
+import os
+import subprocess
+import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -214,3 +217,21 @@ def test_wall_world_goal_behind_it_reached_without_collision(start_stack):
     # The hand came within the monitor's 0.3 m search radius of the wall and stayed clear.
     assert 0.0 < sim['min_clearance_m'] < 0.3, sim
     assert plan['position_error_m'] < 0.01, plan
+
+
+@pytest.mark.parametrize('args, expected', [
+    (['--world', 'no_such_world'], 'no_such_world (shipped: '),
+    (['--world', 'worlds/no_such_world.yaml'], 'no such world file'),
+    (['--world'], '--world needs FILE'),
+])
+def test_run_sh_refuses_an_unknown_world_before_starting_anything(tmp_path, args, expected):
+    logs = tmp_path / 'logs'
+    logs.mkdir()
+    env = dict(os.environ, HMPPI_LOG_DIR=str(logs), HMPPI_VENV=sys.prefix)
+    p = subprocess.run(['bash', str(ROOT / 'scripts' / 'run.sh'), *args], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert p.returncode == 64, p.stdout + p.stderr
+    assert expected in p.stderr, p.stderr
+    if 'shipped' in expected:
+        assert 'wall' in p.stderr.split('shipped:')[1].strip(' )\n').split(), p.stderr
+    assert not any(logs.iterdir()), 'run.sh started something'
