@@ -149,6 +149,12 @@ def test_config_errors_name_the_key():
         TrackabilityCost(cfg(velocity_weight=-1.0), c)
     with pytest.raises(ValueError, match='window'):
         TrackabilityCost(cfg(window=-1.0), c)
+    with pytest.raises(ValueError, match='change_window'):
+        TrackabilityCost(cfg(change_window=-1.0), c)
+    with pytest.raises(ValueError, match='change_weight'):
+        TrackabilityCost(cfg(change_weight=-1.0), c)
+    with pytest.raises(ConfigError, match='trackability.change_window'):
+        from_params(PlannerConfig, {'trackability': {'change_window': -0.1}})
 
 
 def test_listed_in_the_planner_costs_it_is_built_only_when_enabled():
@@ -161,3 +167,57 @@ def test_listed_in_the_planner_costs_it_is_built_only_when_enabled():
     terms = build_costs(p.costs, p, ctx())
     assert [t.name for t in terms] == ['pose', 'trackability']
     assert terms[1].a_lim == pytest.approx(0.8 * 3.0)
+
+
+def test_change_against_the_incoming_plan_by_hand():
+    # a_c = 4, w_c = 8; rho_a = 1 keeps the headroom part at zero. A 0.15 s change window on
+    # 0.1 s steps starts two steps (0 and 0.1 s).
+    term = TrackabilityCost(cfg(acceleration_headroom=1.0, change_weight=8.0,
+                                change_window=0.15), ctx())
+    assert term.change_steps == 2
+    qdd = np.zeros((3, 3, 7))
+    qdd[:, :, 0] = 0.5                  # every sample shares the mean's 0.5 on joint 1
+    qdd[1, 0, 2] = 1.0                  # 1 off the mean at step 0: (1/4)^2 * 8 = 0.5
+    qdd[1, 2, 2] = 2.0                  # past the window: 0
+    qdd[2, 1, 5] = -2.0                 # 2 off at step 1: (2/4)^2 * 8 = 2
+    qdd[2, 1, 6] = 1.0                  # and 1 off on another joint: + 0.5
+    c = term(rollout(qdd))
+    expected = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 2.5, 0.0]])
+    assert np.allclose(c.numpy(), expected, rtol=0.0, atol=1e-12)
+    # A sample further from the mean costs more.
+    qdd2 = np.zeros((4, 3, 7))
+    qdd2[1:, 0, 3] = [0.5, 1.0, -1.5]
+    c2 = term(rollout(qdd2))[:, 0].numpy()
+    assert c2[0] == 0.0 and c2[1] < c2[2] < c2[3]
+
+
+def test_change_adds_to_the_headroom_part():
+    # Sample 1 is 1 rad/s^2 over 2 (rho_a 0.5 of 4) and 3 off the mean (0) at step 0:
+    # 10 * (1/4)^2 + 2 * (3/4)^2 = 0.625 + 1.125.
+    term = TrackabilityCost(cfg(change_weight=2.0, change_window=0.0, window=0.05), ctx())
+    qdd = np.zeros((2, 3, 7))
+    qdd[1, 0, 4] = 3.0
+    qdd[1, 2, 4] = 3.0                  # outside the headroom window: only the change, 1.125
+    c = term(rollout(qdd))
+    assert np.allclose(c.numpy(), [[0.0, 0.0, 0.0], [1.75, 0.0, 1.125]], rtol=0.0,
+                       atol=1e-12)
+
+
+def test_the_planner_evaluates_its_incoming_mean_as_sample_0():
+    # The change part reads sample 0 as the previous plan: StormPlanner puts its mean there.
+    from hmppi_ros.core.storm import StormPlanner
+    from hmppi_ros.core.types import RobotState
+    p = from_params(PlannerConfig, {'num_samples': 32, 'num_zero_samples': 2,
+                                    'costs': ['pose', 'trackability'],
+                                    'trackability': {'enabled': True, 'change_weight': 100.0}})
+    planner = StormPlanner(p)
+    robot = load_robot('fixed')
+    for i in range(3):
+        planner.set_state(RobotState(time=0.1 * i, q=robot.ready_q, qd=np.zeros(7)))
+        plan = planner.optimize()
+        assert np.isfinite(plan.info['cost'])
+    mean = planner.mean.clone()
+    planner._shift(0.0)
+    actions = planner._sample()
+    assert torch.equal(actions[:, 0], planner.clamp_(mean.clone()))
+    assert 'trackability' in plan.info['cost_terms']

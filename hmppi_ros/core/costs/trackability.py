@@ -77,19 +77,20 @@ def _fraction(cfg, key):
     return v
 
 
-def window_steps(dt, window):
+def window_steps(dt, window, key='window'):
     """Number of leading steps that start within ``window`` s of the state (0: all).
 
     Step ``h`` starts at ``sum(dt[:h])``; step 0 always counts.
 
     :param dt: ``(H,)`` step lengths, s (array-like)
     :param window: s; 0 scores the whole horizon
+    :param key: the config key, for the error message
     :returns: ``W`` in ``1..H``
     :raises ValueError: a negative window
     """
     dt = np.asarray(dt, dtype=float).reshape(-1)
     if window < 0.0:
-        raise ValueError(f'cost term "trackability": window must be >= 0, got {window!r}')
+        raise ValueError(f'cost term "trackability": {key} must be >= 0, got {window!r}')
     if window == 0.0:
         return len(dt)
     start = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
@@ -117,7 +118,7 @@ class TrackabilityCost(CostTerm):
         self.a_lim = _fraction(cfg, 'acceleration_headroom') * a_c
         self.a_scale = self.weight / (a_c * a_c)
         dt = ctx.dt.detach().cpu().numpy()
-        self.steps = window_steps(dt, float(cfg.window))
+        self.steps = window_steps(dt, float(cfg.window), 'window')
         self.full = self.steps == len(dt)
         w_v = float(cfg.velocity_weight)
         if not (np.isfinite(w_v) and w_v >= 0.0):
@@ -128,6 +129,12 @@ class TrackabilityCost(CostTerm):
             qd_max = self.tensor(self.robot.qd_max).reshape(-1, 1, 1)         # (n, 1, 1)
             self.v_lim = _fraction(cfg, 'velocity_headroom') * qd_max
             self.v_scale = self.weight * w_v / (qd_max * qd_max)
+        w_c = float(cfg.change_weight)
+        if not (np.isfinite(w_c) and w_c >= 0.0):
+            raise ValueError(f'cost term "trackability": change_weight must be >= 0, '
+                             f'got {w_c!r}')
+        self.c_scale = w_c / (a_c * a_c) if w_c > 0.0 else None
+        self.change_steps = window_steps(dt, float(cfg.change_window), 'change_window')
 
     def excess(self, rollout):
         """Unweighted-by-step cost of the scored steps, ``(K, W)``.
@@ -144,14 +151,29 @@ class TrackabilityCost(CostTerm):
             c = c + (ev * ev * self.v_scale).sum(0)
         return c
 
+    def change(self, rollout):
+        """Change of the accelerations against sample 0 on the change window, ``(K, W_c)``.
+
+        ``w_c sum_j ((qdd_hj - qdd_0hj) / a_c)^2``: sample 0 is the incoming mean (both MPPI
+        levels evaluate it first, :meth:`~hmppi_ros.core.storm.StormPlanner._sample`), i.e. the
+        previous plan shifted to now, the reference the controller is tracking.
+
+        :param rollout: :class:`~.base.Rollout`
+        """
+        a = rollout.qdd.permute(2, 0, 1)[:, :, :self.change_steps]   # (n, K, W_c)
+        d = a - a[:, :1]
+        return (d * d).sum(0).mul_(self.c_scale)
+
     def __call__(self, rollout):
-        """Return weighted per-step costs ``(K, H)``, zero past the window.
+        """Return weighted per-step costs ``(K, H)``, zero past the windows.
 
         :param rollout: :class:`~.base.Rollout`
         """
         c = self.excess(rollout)
-        if self.full:
-            return c
-        out = c.new_zeros(rollout.shape)
-        out[:, :self.steps] = c
-        return out
+        if not self.full:
+            out = c.new_zeros(rollout.shape)
+            out[:, :self.steps] = c
+            c = out
+        if self.c_scale is not None:
+            c[:, :self.change_steps] += self.change(rollout)
+        return c
