@@ -186,7 +186,8 @@ def test_obstacle_term_clearances_match_pybullet(client):
     ctx = CostContext(robot=robot, dtype=torch.float64,
                       dt=torch.full((1,), 0.02, dtype=torch.float64), world=world)
     term = ObstacleCost(ObstacleCostConfig(), ctx)
-    spheres = [s for s in robot.collision_spheres if s.link != robot.base_link]
+    spheres = [robot.collision_spheres[i] for i in term.sphere_rows]   # those it checks
+    assert all(s.link != robot.base_link for s in spheres)
     assert len(spheres) == term.radii.shape[0]
     rng = np.random.default_rng(4)
     nearest = []

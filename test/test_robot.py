@@ -213,3 +213,26 @@ def test_chain_mismatch_is_reported(tmp_path):
     with pytest.raises(ConfigError, match=r"collision spheres on links \['nowhere'\] outside "
                        r'the chain root -> tip'):
         ArmKinematics(str(bad2))
+
+
+@pytest.mark.parametrize('name', ['fixed', 'iiwa', 'mobile'])
+def test_sphere_jacobian_matches_central_differences_of_points(name):
+    """sphere_jacobian (one numpy pass) against the batched points() and its differences."""
+    robot = load_robot(name)
+    kin = ArmKinematics(robot, dtype=torch.float64)
+    q = np.asarray(robot.ready_q) + np.linspace(-0.4, 0.4, robot.n_joints)
+    centres, jac = kin.sphere_jacobian(q)
+    s_arm = len(robot.collision_spheres)
+    mount = np.asarray(robot.arm_mount) if robot.base is not None else np.zeros(3)
+
+    def pts(x):
+        return kin.points(torch.as_tensor(x)[None])[0].numpy()[:s_arm] - mount
+
+    assert np.abs(centres - pts(q)).max() < 1e-12
+    eps = 1e-6
+    for j in range(robot.n_joints):
+        d = np.zeros(robot.n_joints)
+        d[j] = eps
+        column = (pts(q + d) - pts(q - d)) / (2 * eps)
+        assert np.abs(jac[:, :, j] - column).max() < 1e-8, j
+    assert np.all(jac[0, :, 1:] == 0.0)          # the first sphere moves with joint 1 at most

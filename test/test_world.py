@@ -328,7 +328,15 @@ def test_obstacle_cost_is_weighted_intrusion_into_the_margin():
                         cost_context(robot, world, torch.float64, horizon=2))
     q = torch.as_tensor(robot.ready_q, dtype=torch.float64).expand(1, 2, -1)
     clear = term.clearances(rollout_of(q))
-    assert clear[0, 0].tolist() == pytest.approx(gaps.tolist(), abs=1e-9)
+    # The term checks the spheres that can reach the ball (the rest are culled): among them
+    # the costing ones, and every sphere it leaves out is beyond the margin here too.
+    rows = term.sphere_rows
+    index = torch.nonzero(keep).flatten().tolist()
+    checked = [index.index(i) for i in rows]
+    assert clear[0, 0].tolist() == pytest.approx(gaps[checked].tolist(), abs=1e-9)
+    assert 0 < len(rows) < len(index)
+    left_out = [i for i in range(len(index)) if i not in checked]
+    assert float(gaps[left_out].min()) > 0.05
     assert expected >= 200.0 * 0.03
     assert term(rollout_of(q)).tolist() == [pytest.approx([expected] * 2)]
 
@@ -485,3 +493,65 @@ def test_shipped_world_starts_clear_and_blocks_every_goal(name):
             base = (t * xy)[:, None, :] + base_local[None]
             blocked |= float(geo.sphere_clearances(base, base_r).min()) < 0.0
         assert blocked, f'{name}: the straight path to {g.name} is free'
+
+
+@pytest.mark.parametrize('name', ['fixed', 'mobile'])
+def test_level_shares_one_sphere_pass_with_the_terms(name):
+    """The MPPI level's spheres (one chain pass with the hand frames) give the terms the same
+    costs as their own kinematics, and the hand frames stay those of forward_world."""
+    from hmppi_ros.core.config import config_path, load_config
+    from hmppi_ros.core.storm import StormPlanner
+    cfg = load_config(config_path(name), 'hmppi_planner')
+    cfg.num_samples, cfg.world_file = 16, 'wall' if name == 'fixed' else 'mobile_wall'
+    cfg.costs = list(cfg.costs) + ['obstacle', 'self_collision']
+    planner = StormPlanner(cfg)
+    g = torch.Generator().manual_seed(5)
+    robot = planner.robot
+    q0 = torch.as_tensor(robot.ready_q, dtype=torch.float32)
+    actions = 2.0 * torch.randn(planner.actions.shape, generator=g)
+    base0 = torch.tensor([0.3, -0.2, 0.4]) if robot.mobile else None
+    costs, rollout = planner.evaluate(actions, q0, torch.zeros_like(q0), base0)
+    assert rollout.spheres.shape[0] == ArmKinematics(robot).n_spheres
+    own = Rollout(rollout.q, rollout.qd, rollout.qdd, rollout.dt, rollout.base,
+                  rollout.base_vel, None)
+    for term in planner.terms:
+        if term.name in ('obstacle', 'self_collision'):
+            assert torch.allclose(term(rollout), term(own), atol=1e-4), term.name
+    kin = ArmKinematics(robot)
+    qr = rollout.q.reshape(-1, robot.n_joints)
+    br = None if rollout.base is None else rollout.base.reshape(-1, 3)
+    ref = kin.forward_world(qr, br)
+    assert torch.allclose(rollout.ee.p, ref.p, atol=1e-5)
+    assert torch.allclose(rollout.ee.z, ref.z, atol=1e-5)
+
+
+@pytest.mark.parametrize('name', ['fixed', 'mobile'])
+def test_linearised_obstacle_term_stays_close_to_the_exact_one(name):
+    """The controller's first-order sphere model: costs within 2 % of the exact term over
+    40 ms rollouts from a moving state, and a fresh model once the state moves on."""
+    from hmppi_ros.core.config import ControllerObstacleCostConfig
+    robot = load_robot(name)
+    block = {'name': 'block', 'type': 'box', 'position': [0.45, 0.0, 0.45],
+             'size': [0.3, 0.3, 0.05]}
+    world = parse_world({'obstacles': [block]})
+    ctx = cost_context(robot, world, torch.float32, horizon=2)
+    exact = ObstacleCost(ObstacleCostConfig(weight=100.0, margin=0.3), ctx)
+    lin = ObstacleCost(ControllerObstacleCostConfig(weight=100.0, margin=0.3), ctx)
+    assert lin.linearize and not lin.needs_spheres and exact.needs_spheres
+    g = torch.Generator().manual_seed(3)
+    q0 = torch.as_tensor(robot.ready_q, dtype=torch.float32)
+    qd = torch.full((robot.n_joints,), 1.0)                       # 1 rad/s on every joint
+    t = torch.tensor([0.02, 0.04])
+    q = (q0 + qd * t[:, None])[None] + 0.004 * torch.randn(64, 2, robot.n_joints, generator=g)
+    q[0, 0] = q0 + qd * 0.02
+    base = (torch.tensor([0.2, -0.1, 0.3]).expand(64, 2, 3).contiguous() if robot.mobile
+            else None)
+    r = rollout_of(q, base)
+    a, b = exact(r), lin(r)
+    assert float(a.min()) > 1.0                                  # every state is costed
+    assert torch.allclose(a, b, rtol=0.02), float(((a - b).abs() / a).max())
+    first = list(lin._q_lin)
+    lin(rollout_of(q + 0.01, base))                               # within 0.02 rad: kept
+    assert lin._q_lin == first
+    lin(rollout_of(q + 0.05, base))                               # beyond: a new model
+    assert lin._q_lin != first

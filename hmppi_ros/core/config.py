@@ -196,6 +196,22 @@ class ObstacleCostConfig:
     margin: float = param(0.05, 'clearance below which a sphere costs', 'm', lo=0.0, hi=1.0)
     include_allowed: bool = param(False, 'also keep clear of contact: allowed obstacles '
                                   '(tables a force task touches)')
+    linearize: bool = param(False, 'first-order sphere model about the current state '
+                            '(c0 + J dq, one numpy pass per re-linearisation instead of a '
+                            'batched chain pass): for short horizons only')
+    relinearize: float = param(0.02, 'with linearize: re-linearise once a joint is this far '
+                               'from the last linearisation point', 'rad', lo=0.0, hi=1.0)
+    compile: bool = param(False, 'fuse the distance kernel with torch.compile (needs a C++ '
+                          'compiler; compiled when the level is built, seconds on a cold '
+                          'cache; falls back to eager if compiling fails)')
+
+
+@dataclass
+class ControllerObstacleCostConfig(ObstacleCostConfig):
+    """The controller's obstacle term: linearised (its 2-step, 40 ms rollouts stay close)."""
+
+    linearize: bool = param(True, 'first-order sphere model about the current state (c0 + J '
+                            'dq; error ~0.5 m * dq^2, under 2 mm over 40 ms at 1 rad/s)')
 
 
 @dataclass
@@ -620,7 +636,7 @@ class ControllerConfig:
     joint_limits: JointLimitCostConfig = section(JointLimitCostConfig)
     velocity: VelocityCostConfig = section(VelocityCostConfig)
     task_pose: TaskPoseCostConfig = section(TaskPoseCostConfig)
-    obstacle: ObstacleCostConfig = section(ObstacleCostConfig)
+    obstacle: ControllerObstacleCostConfig = section(ControllerObstacleCostConfig)
     self_collision: SelfCollisionCostConfig = section(SelfCollisionCostConfig)
     world_file: str = param('', 'world file (DESIGN §7): a name in worlds/ or a path; the '
                             'obstacle term keeps clear of its obstacles; empty: none')

@@ -265,10 +265,16 @@ class MPPI:
         self.keep_rollouts = bool(keep_rollouts)
         self.costs = CostManager(build_costs(cfg.costs, cfg, ctx), track=self.keep_rollouts)
         self.terms = self.costs.terms
+        for term in self.terms:
+            warm_up = getattr(term, 'warm_up', None)
+            if warm_up is not None:
+                warm_up(self.num_samples, self.horizon)
         self.needs_ee = self.costs.needs_ee
+        self.needs_spheres = self.costs.needs_spheres
+        self.needs_sphere_frames = self.costs.needs_sphere_frames
         self.kinematics = None
         self._fk = None
-        if self.needs_ee or kinematics:
+        if self.needs_ee or self.costs.uses_spheres or kinematics:
             self.kinematics = ArmKinematics(robot, arm_mount=mount, **self._opts)
             self._fk = self.kinematics.forward_world
             if compile_fk:
@@ -317,6 +323,12 @@ class MPPI:
         """
         self.world = world
         self.costs.set_world(world)
+        for term in self.terms:
+            warm_up = getattr(term, 'warm_up', None)
+            if warm_up is not None:
+                warm_up(self.num_samples, self.horizon)
+        self.needs_spheres = self.costs.needs_spheres
+        self.needs_sphere_frames = self.costs.needs_sphere_frames
 
     # ------------------------------------------------------------------ warm start
 
@@ -373,11 +385,18 @@ class MPPI:
             rollout = self.integrator.rollout_sample_major(q0, qd0, actions, base0)
         else:
             rollout = self.integrator.rollout_joint_major(q0, qd0, actions, base0)
-        if self.needs_ee:
+        if self.needs_ee or self.needs_spheres or self.needs_sphere_frames:
             base = None if rollout.base is None else state_rows(rollout.base)
             q = state_rows(rollout.q) if rollout.q_jm is None else rollout.q_jm.reshape(
                 self.n_joints, -1).T
-            rollout.ee = self._fk(q, base)
+            if self.needs_spheres or self.needs_sphere_frames:
+                # One chain pass for the hand frames and the sphere-carrying link frames.
+                rollout.ee, frames = self.kinematics.forward_world_with_frames(q, base)
+                rollout.sphere_frames = frames
+                if self.needs_spheres:
+                    rollout.spheres = self.kinematics.centres_from_frames(frames)
+            else:
+                rollout.ee = self._fk(q, base)
         if self.keep_rollouts:
             self._last = (rollout, q0, base0, None)
         return self.costs(rollout), rollout

@@ -22,6 +22,9 @@ combination per sphere and stops at the last link that carries one.
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Optional
+
+import math
 
 import numpy as np
 import torch
@@ -65,6 +68,24 @@ class Frames:
         """Return ``(pos (N, 3), rot (N, 3, 3))``."""
         rot = torch.stack([self.x, self.y, self.z], dim=-1).permute(1, 0, 2)
         return self.p.T, rot
+
+
+@dataclass
+class SphereFrames:
+    """The link frames that carry collision spheres, straight from one chain pass.
+
+    Nothing is computed for them: they are the chain's intermediate frames at each run of
+    spheres, kept by reference, so a fused kernel can place the spheres and measure them in one
+    loop without an ``(S, 3, N)`` tensor ever being written (the obstacle term's ``compile``).
+    :meth:`ArmKinematics.centres_from_frames` gives the dense centres.
+
+    :param links: ``[(a, b, centres (b - a, 3), frame)]``: spheres ``a:b`` (arm order) sit at
+        ``centres`` in ``frame`` (:class:`Frames`, ``(3, N)``, arm base frame)
+    :param base: ``(N, 3)`` base poses ``x, y, yaw`` (world) or None
+    """
+
+    links: list
+    base: Optional[torch.Tensor] = None
 
 
 def _sparse_terms(coeffs, tol=1e-9):
@@ -128,7 +149,8 @@ class ArmKinematics:
                                          device=self.device)
         self.joint_names = list(r.joints)
         spheres = list(r.collision_spheres)
-        self._program, self._point_program = self._compile_chain(spheres)
+        self._program, self._point_program, self._full_program = self._compile_chain(
+            spheres)
         base_spheres = r.base.collision_spheres if r.base is not None else ()
         self._base_centers = torch.as_tensor([s.center for s in base_spheres],
                                              dtype=dtype, device=self.device).reshape(-1, 3)
@@ -219,8 +241,70 @@ class ArmKinematics:
             else:
                 compiled.append(op)
         ee = [op for op in compiled if op[0] != 'pt']
-        last = max((k for k, op in enumerate(compiled) if op[0] == 'pt'), default=-1)
-        return ee, compiled[:last + 1]
+        # The same steps with dense 4x4 constants, for the one-configuration numpy pass of
+        # sphere_jacobian (a matmul per constant instead of a dozen 3-vector operations).
+        self._dense_program, self._sphere_after = self._dense_points(program, len(spheres))
+        grouped = self._group_points(compiled)
+        last = max((k for k, op in enumerate(grouped) if op[0] == 'pts'), default=-1)
+        return ee, grouped[:last + 1], grouped
+
+    def _dense_points(self, program, n_spheres):
+        """The dense program of :meth:`sphere_jacobian`, and which joints move each sphere.
+
+        Identity constants are dropped and each run of sphere centres on one frame becomes
+        ``('pts', a, b, C (b - a, 3))``.
+
+        :returns: ``(program, after)``; ``after`` is ``(S_arm, n_joints, 1)``, 1.0 where the
+            sphere's link comes after the joint along the chain
+        """
+        dense = []
+        after = np.zeros((n_spheres, self.robot.n_joints, 1))
+        seen = []
+        for op in program:
+            if op[0] == 'const' and np.allclose(op[1], np.eye(4)):
+                continue
+            if op[0] in ('rotz', 'slide'):
+                seen.append(op[1])
+            if op[0] != 'pt':
+                dense.append(op)
+                continue
+            _, k, c = op
+            after[k, seen] = 1.0
+            prev = dense[-1] if dense else None
+            if prev is not None and prev[0] == 'pts' and prev[2] == k:
+                dense[-1] = ('pts', prev[1], k + 1, np.vstack([prev[3], c]))
+            else:
+                dense.append(('pts', k, k + 1, np.asarray(c, dtype=float)[None]))
+        return dense, after
+
+    def _group_points(self, compiled):
+        """Merge runs of sphere-centre ops on one frame into ``('pts', a, b, C)`` ops.
+
+        ``C`` is the ``(b - a, 3)`` matrix of the centres in that frame, so the run becomes
+        one ``addmm`` into rows ``a:b`` of the output buffer instead of a few column
+        multiply-adds per sphere (spheres are listed link by link along the chain, so a link's
+        spheres are one contiguous run).
+        """
+        out = []
+        for op in compiled:
+            if op[0] != 'pt':
+                out.append(op)
+                continue
+            _, k, terms = op
+            row = [0.0, 0.0, 0.0]
+            for j, c in terms:
+                row[j] = c
+            prev = out[-1] if out else None
+            if prev is not None and prev[0] == 'pts' and prev[2] == k:
+                out[-1] = ('pts', prev[1], k + 1, prev[3] + [row])
+            else:
+                out.append(('pts', k, k + 1, [row]))
+        # ('pts', a, b, centres as a torch constant, the same as float64 numpy)
+        return [op if op[0] != 'pts' else
+                (op[0], op[1], op[2], torch.as_tensor(op[3], dtype=self.dtype,
+                                                      device=self.device),
+                 np.asarray(op[3], dtype=float))
+                for op in out]
 
     @property
     def n_joints(self):
@@ -232,14 +316,61 @@ class ArmKinematics:
         """Number of collision spheres :meth:`points` returns (arm, then base)."""
         return len(self.sphere_links)
 
-    def _run(self, q, program, n_points=0):
+    def sphere_jacobian(self, q):
+        """Arm sphere centres and their Jacobian at one configuration (numpy, float64).
+
+        Runs the compiled point program once on 3-vectors and records each moving joint's
+        origin ``o_j`` and axis ``a_j`` as it passes them; a sphere centre ``c`` after joint
+        ``j`` moves with ``dc/dq_j = a_j x (c - o_j)`` (revolute) or ``a_j`` (prismatic). About
+        a hundred small numpy operations: far cheaper than a batched torch pass, whose cost
+        at the controller's sizes is per-op overhead (the linearised obstacle term).
+
+        :param q: ``(n_joints,)`` joint positions, rad
+        :returns: ``(centres (S_arm, 3), jacobian (S_arm, 3, n_joints))`` in the arm base
+            frame, m and m/rad
+        """
+        q = [float(v) for v in q]
+        n = self.robot.n_joints
+        t = np.eye(4)
+        origins = np.zeros((n, 3))
+        axes = np.zeros((n, 3))
+        revolute = np.zeros((n, 1), dtype=bool)
+        centres = np.zeros((len(self.robot.collision_spheres), 3))
+        for op in self._dense_program:
+            tag = op[0]
+            if tag == 'const':
+                t = t @ op[1]
+            elif tag == 'rotz':
+                _, j, sign = op
+                origins[j], axes[j], revolute[j] = t[:3, 3], sign * t[:3, 2], True
+                c, sn = math.cos(q[j]), sign * math.sin(q[j])
+                x, y = t[:3, 0].copy(), t[:3, 1].copy()
+                t[:3, 0] = c * x + sn * y
+                t[:3, 1] = c * y - sn * x
+            elif tag == 'slide':
+                _, j, direction = op
+                axes[j] = t[:3, :3] @ (direction / np.linalg.norm(direction))
+                t[:3, 3] += q[j] * axes[j]
+            else:
+                _, a, b, local = op
+                centres[a:b] = local @ t[:3, :3].T + t[:3, 3]
+        # dc/dq_j = a_j x (c - o_j) (revolute) or a_j (prismatic), zero before the joint
+        lx, ly, lz = (centres[:, None, k] - origins[None, :, k] for k in range(3))  # (S, n)
+        ax, ay, az = axes[:, 0], axes[:, 1], axes[:, 2]
+        rot = np.stack([ay * lz - az * ly, az * lx - ax * lz, ax * ly - ay * lx], -1)
+        moved = np.where(revolute, rot, axes)                              # (S, n, 3)
+        jac = (moved * self._sphere_after).transpose(0, 2, 1)             # (S, 3, n)
+        return centres, np.ascontiguousarray(jac)
+
+    def _run(self, q, program, n_points=0, frames=None):
+        """Run a compiled program; sphere runs fill ``points`` or, given, the ``frames`` list."""
         qt = q.T  # (n_joints, N) so each joint angle is a contiguous row
         n = q.shape[0]
         one = torch.ones(1, n, dtype=q.dtype, device=q.device).expand(3, n)
         eye = torch.eye(3, dtype=q.dtype, device=q.device)
         cols = [eye[:, j:j + 1] * one for j in range(3)]
         p = torch.zeros(3, n, dtype=q.dtype, device=q.device)
-        points = [None] * n_points
+        points = q.new_empty(n_points, 3, n) if n_points and frames is None else None
         for op in program:
             tag = op[0]
             if tag == 'const':
@@ -256,8 +387,14 @@ class ArmKinematics:
             elif tag == 'slide':
                 p = p + qt[op[1]] * _combine(cols, op[2])
             else:
-                _, k, terms = op
-                points[k] = p + _combine(cols, terms) if terms else p
+                # Rows a:b of the (S, 3, N) buffer: p + sum_j C[s, j] * cols[j], one addmm.
+                _, a, b, centers, _ = op
+                if frames is not None:
+                    frames.append((a, b, centers, Frames(p, cols[0], cols[1], cols[2])))
+                    continue
+                frame = torch.stack(cols).view(3, 3 * n)
+                torch.addmm(p.reshape(1, 3 * n), centers.to(q.dtype), frame,
+                            out=points[a:b].view(b - a, 3 * n))
         return p, cols, points
 
     def forward_columns(self, q):
@@ -317,21 +454,85 @@ class ArmKinematics:
         :returns: ``(N, S, 3)`` tensor, m
         """
         n_arm = len(self.robot.collision_spheres)
-        _, _, pts = self._run(q, self._point_program, n_arm)
-        n = q.shape[0]
-        arm = (torch.stack(pts) if pts else q.new_zeros(0, 3, n))     # (S_arm, 3, N)
+        _, _, arm = self._run(q, self._point_program, n_arm)             # (S_arm, 3, N)
+        return self._sphere_points(arm, base).permute(2, 0, 1)
+
+    def _sphere_points(self, arm, base):
+        """Arm sphere centres ``(S_arm, 3, N)`` (arm base frame) to ``(S, 3, N)``.
+
+        Adds the base spheres on a mobile robot, and places everything with the planar base
+        pose when one is given (else the base frame, the world for a fixed base).
+        """
+        n = arm.shape[-1]
+        if arm.shape[0] == 0:
+            arm = arm.new_zeros(0, 3, n)
         if self.robot.base is None:
-            return arm.permute(2, 0, 1)
-        arm = arm + self.arm_mount[None, :, None]
-        base_pts = self._base_centers.to(q.dtype)[:, :, None].expand(-1, -1, n)
+            return arm
+        arm = arm + self.arm_mount.to(arm.dtype)[None, :, None]
+        base_pts = self._base_centers.to(arm.dtype)[:, :, None].expand(-1, -1, n)
         local = torch.cat([arm, base_pts], dim=0)                          # (S, 3, N)
         if base is None:
-            return local.permute(2, 0, 1)
+            return local
         c = torch.cos(base[:, 2])
         s = torch.sin(base[:, 2])
         x = c * local[:, 0] - s * local[:, 1] + base[:, 0]
         y = s * local[:, 0] + c * local[:, 1] + base[:, 1]
-        return torch.stack([x, y, local[:, 2]], dim=-1).transpose(0, 1)
+        return torch.stack([x, y, local[:, 2]], dim=1)
+
+    def forward_world_with_points(self, q, base=None):
+        """End-effector frames and collision-sphere centres in one pass over the chain.
+
+        What :meth:`forward_world` and :meth:`points` return, for the price of one chain
+        pass (the MPPI levels call this when a cost term needs the spheres).
+
+        :param q: ``(N, n_joints)`` joint positions, rad
+        :param base: ``(N, 3)`` base poses ``x, y, yaw`` or None
+        :returns: ``(frames, centres)``: :class:`Frames` with ``(3, N)`` tensors, and
+            ``(S, 3, N)`` sphere centres (arm, then base spheres), world, m
+        """
+        n_arm = len(self.robot.collision_spheres)
+        p, cols, arm = self._run(q, self._full_program, n_arm)
+        centres = self._sphere_points(arm, base)
+        if base is None:
+            return Frames(p, cols[0], cols[1], cols[2]), centres
+        rot, shift = self._planar(base)
+        local = p + self.arm_mount[:, None]
+        return Frames(shift(rot(local)), rot(cols[0]), rot(cols[1]), rot(cols[2])), centres
+
+    def forward_world_with_frames(self, q, base=None):
+        """End-effector frames in the world and the sphere-carrying link frames, one pass.
+
+        :param q: ``(N, n_joints)`` joint positions, rad
+        :param base: ``(N, 3)`` base poses ``x, y, yaw`` or None
+        :returns: ``(frames, sphere_frames)``: :class:`Frames` ``(3, N)`` in the world and
+            :class:`SphereFrames` (arm base frame, with ``base``)
+        """
+        links = []
+        p, cols, _ = self._run(q, self._full_program, len(self.robot.collision_spheres), links)
+        spheres = SphereFrames(links, base)
+        if base is None:
+            return Frames(p, cols[0], cols[1], cols[2]), spheres
+        rot, shift = self._planar(base)
+        local = p + self.arm_mount[:, None]
+        return Frames(shift(rot(local)), rot(cols[0]), rot(cols[1]), rot(cols[2])), spheres
+
+    def centres_from_frames(self, spheres):
+        """Dense sphere centres from :meth:`forward_world_with_frames`'s link frames.
+
+        :param spheres: :class:`SphereFrames`
+        :returns: ``(S, 3, N)`` centres (arm, then base spheres), world, m
+        """
+        n_arm = len(self.robot.collision_spheres)
+        if not spheres.links:
+            n = 0 if spheres.base is None else spheres.base.shape[0]
+            return self._sphere_points(self.arm_mount.new_zeros(0, 3, n), spheres.base)
+        n = spheres.links[0][3].p.shape[1]
+        arm = spheres.links[0][3].p.new_empty(n_arm, 3, n)
+        for a, b, centers, f in spheres.links:
+            frame = torch.stack([f.x, f.y, f.z]).view(3, 3 * n)
+            torch.addmm(f.p.reshape(1, 3 * n), centers.to(f.p.dtype), frame,
+                        out=arm[a:b].view(b - a, 3 * n))
+        return self._sphere_points(arm, spheres.base)
 
     def forward_reference(self, q):
         """The same FK through pytorch-kinematics (slow; for tests and the benchmark peer).

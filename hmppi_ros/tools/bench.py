@@ -11,6 +11,10 @@ Three workloads run in one process, one after the other, with the same torch thr
   solved by ``pytorch_mppi.MPPI.command()`` with pytorch-kinematics forward kinematics, one
   call per horizon step as pytorch_mppi's rollout loop makes them.
 
+``--world FILE`` adds the collision terms' price (issue 11): the planner and the controller
+with ``obstacle`` (and ``self_collision``) against that world, alternated call by call with the
+plain ones (:func:`run_world`).
+
 ``--scaling`` times the planner over a ``K x H`` grid (default ``K`` in 250, 1000, 4000, 16000
 and ``H`` in 10, 20, 40) and the controller over its own (``K`` in 100, 500, 2000, ``H`` in 2,
 5), visiting the cells round robin (each visit warms the cell's caches with one untimed call)
@@ -28,7 +32,7 @@ description. The peer also needs the planner's cost terms and its FK chain; a fa
 reported as the peer's error, while a failure of our own planner or controller makes
 ``hmppi bench`` exit 1. Warm-up calls are excluded. Usage::
 
-    hmppi bench [--json FILE] [--repeats N] [--threads N] [--warmup N]
+    hmppi bench [--json FILE] [--repeats N] [--threads N] [--warmup N] [--world FILE]
     hmppi bench --scaling [--json FILE] [--device cpu|cuda|auto] [--planner-k 250,1000 ...]
     python -m hmppi_ros.tools.bench ...
 """
@@ -126,12 +130,16 @@ def _sync(device):
 # --------------------------------------------------------------------------------------------
 # Workloads. Each returns (per-call times, facts dict).
 
-def planner_stepper(num_samples=None, horizon=None, device='cpu'):
+def planner_stepper(num_samples=None, horizon=None, device='cpu', world='', extra_costs=(),
+                    compile_obstacle=False):
     """Build a planner and return a function that times one :meth:`StormPlanner.optimize`.
 
     :param num_samples: K (default ``PlannerConfig().num_samples``)
     :param horizon: H (default ``PlannerConfig().horizon``)
     :param device: torch device name
+    :param world: ``world_file`` (a shipped world's name or a path; empty: none)
+    :param extra_costs: cost terms appended to the default list (``obstacle``, ...)
+    :param compile_obstacle: the obstacle term's ``compile``
     :returns: ``(call, facts)``: ``call(i)`` runs the ``i``-th planning step and returns its
         duration, s; ``facts`` has ``K``, ``H``, ``device``, ``costs`` and ``cpu_times``
         (the thread CPU time of every call so far, s)
@@ -139,7 +147,9 @@ def planner_stepper(num_samples=None, horizon=None, device='cpu'):
     from hmppi_ros.core.config import PlannerConfig
     from hmppi_ros.core.storm import StormPlanner
     from hmppi_ros.core.types import RobotState
-    cfg = PlannerConfig(device=device)
+    cfg = PlannerConfig(device=device, world_file=world)
+    cfg.costs = list(cfg.costs) + list(extra_costs)
+    cfg.obstacle.compile = bool(compile_obstacle)
     if num_samples is not None:
         cfg.num_samples = int(num_samples)
     if horizon is not None:
@@ -209,7 +219,8 @@ def planner_like_reference(n=21, duration=1.3):
     return Reference(times, q, qd, np.zeros_like(q))
 
 
-def controller_stepper(num_samples=None, horizon=None, device='cpu'):
+def controller_stepper(num_samples=None, horizon=None, device='cpu', world='',
+                       extra_costs=(), compile_obstacle=False):
     """Build a controller and return a function that times one :meth:`EnergyController.step`.
 
     The state is integrated with each command so it moves along the reference as in closed
@@ -218,12 +229,17 @@ def controller_stepper(num_samples=None, horizon=None, device='cpu'):
     :param num_samples: K (default ``ControllerConfig().num_samples``)
     :param horizon: H (default ``ControllerConfig().horizon``)
     :param device: torch device name
+    :param world: ``world_file`` (empty: none)
+    :param extra_costs: cost terms appended to the default list
+    :param compile_obstacle: the obstacle term's ``compile``
     :returns: ``(call, facts)`` as :func:`planner_stepper`
     """
     from hmppi_ros.core.config import ControllerConfig
     from hmppi_ros.core.energy import EnergyController
     from hmppi_ros.core.types import RobotState
-    cfg = ControllerConfig(device=device)
+    cfg = ControllerConfig(device=device, world_file=world)
+    cfg.costs = list(cfg.costs) + list(extra_costs)
+    cfg.obstacle.compile = bool(compile_obstacle)
     if num_samples is not None:
         cfg.num_samples = int(num_samples)
     if horizon is not None:
@@ -419,6 +435,81 @@ def run(repeats=30, warmup=5, threads=1):
     if errors:
         result['errors'] = errors
     return result
+
+
+#: ``--world``: the variants timed against the plain planner and controller, in one run
+WORLD_VARIANTS = {
+    'planner': (('obstacle',), ('obstacle', 'self_collision')),
+    'controller': (('obstacle',),),
+}
+
+
+def run_world(world, repeats=30, warmup=5, threads=1):
+    """Time the planner and the controller with and without the collision terms, A/B.
+
+    Each level is built plain (its default cost list, no world) and once per
+    :data:`WORLD_VARIANTS` entry (the world file set, the terms appended). The calls
+    alternate between the variants, call by call, so load from other processes falls on all
+    of them alike; each figure is the median over its calls.
+
+    :param world: a shipped world's name or a world-file path
+    :param repeats: timed calls per planner variant (the controller gets 10x)
+    :param warmup: untimed calls per variant first
+    :param threads: torch intra-op threads
+    :returns: ``{'world': ..., 'planner': {label: summary}, 'controller': {...},
+        'slowdown': {level: {label: median ratio to plain}}, 'cpu_slowdown': the same on
+        thread CPU time, 'planner_cpu_median_ms': ..., ...}``
+    """
+    from hmppi_ros.core.world import resolve_world
+    torch.set_num_threads(int(threads))
+    path = str(resolve_world(world))
+    out = {'world': path, 'threads': torch.get_num_threads(), 'slowdown': {}}
+    makers = {'planner': (planner_stepper, repeats),
+              'controller': (controller_stepper, repeats * CONTROLLER_FACTOR)}
+    with torch.inference_mode():
+        for level, (make, n) in makers.items():
+            steppers = {'plain': make()}
+            for extra in WORLD_VARIANTS[level]:
+                steppers['+' + '+'.join(extra)] = make(world=path, extra_costs=extra)
+            steppers['+obstacle(compiled)'] = make(world=path, extra_costs=('obstacle',),
+                                                   compile_obstacle=True)
+            times = {k: [] for k in steppers}
+            for i in range(warmup + n):
+                for k, (call, _) in steppers.items():
+                    t = call(i)
+                    if i >= warmup:
+                        times[k].append(t)
+            out[level] = {k: summary(v) for k, v in times.items()}
+            out[level + '_costs'] = {k: facts['costs'] for k, (_, facts) in steppers.items()}
+            # Thread CPU time of the same timed calls: less sensitive to other processes.
+            out[level + '_cpu_median_ms'] = {
+                k: summary(facts['cpu_times'][warmup:])['median']
+                for k, (_, facts) in steppers.items()}
+            plain = out[level]['plain']['median']
+            out['slowdown'][level] = {k: v['median'] / plain for k, v in out[level].items()
+                                      if k != 'plain'}
+            cpu = out[level + '_cpu_median_ms']
+            out.setdefault('cpu_slowdown', {})[level] = {
+                k: v / cpu['plain'] for k, v in cpu.items() if k != 'plain'}
+    return out
+
+
+def world_table(result):
+    """Format a :func:`run_world` result as a readable table.
+
+    :param result: dict from :func:`run_world`
+    """
+    lines = [f"collision terms, world {result['world']}, {result['threads']} thread(s)",
+             f"{'workload':42s} {'median ms':>10s} {'p90 ms':>9s} {'vs plain':>9s} "
+             f"{'cpu ms':>9s} {'vs plain':>9s}"]
+    for level in ('planner', 'controller'):
+        cpu = result[level + '_cpu_median_ms']
+        for label, r in result[level].items():
+            ratio = result['slowdown'][level].get(label, 1.0)
+            cpu_ratio = result['cpu_slowdown'][level].get(label, 1.0)
+            lines.append(f'{level + "  " + label:42s} {r["median"]:10.3f} {r["p90"]:9.3f} '
+                         f'{ratio:8.2f}x {cpu[label]:9.3f} {cpu_ratio:8.2f}x')
+    return '\n'.join(lines)
 
 
 def machine():
@@ -727,6 +818,11 @@ def main(argv=None):
                         help='torch intra-op threads (default 1, as the nodes use)')
     parser.add_argument('--warmup', type=int, default=None,
                         help='untimed calls before each workload (default 5, with --scaling 2)')
+    parser.add_argument('--world', metavar='FILE', default=None,
+                        help='also time the planner and the controller with the collision '
+                             'terms (obstacle, self_collision) against this world (a shipped '
+                             'name such as wall, or a path), alternated call by call with the '
+                             'plain ones')
     sc = parser.add_argument_group('scaling')
     sc.add_argument('--scaling', action='store_true', help='run the K x H scaling grids')
     sc.add_argument('--device', choices=('cpu', 'cuda', 'auto'), default='auto',
@@ -767,6 +863,15 @@ def main(argv=None):
         result = run(repeats, warmup, args.threads)
         print(table(result))
         code = 1 if {'planner', 'controller'} & set(result.get('errors', {})) else 0
+        if args.world is not None:
+            from hmppi_ros.core.world import WorldFileError
+            try:
+                result['collision_terms'] = run_world(args.world, repeats, warmup,
+                                                      args.threads)
+            except WorldFileError as exc:
+                print(f'hmppi bench: --world: {exc}', file=sys.stderr)
+                return 2
+            print(world_table(result['collision_terms']))
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(result, f, indent=2)

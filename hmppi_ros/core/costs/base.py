@@ -35,6 +35,11 @@ class Rollout:
     :param q_jm: ``(n, K, H)`` contiguous joint-major positions when the rollout came from a
         joint-major buffer (``q`` is then a view of it), else None
     :param qd_jm: the same for ``qd``
+    :param spheres: ``(S, 3, K*H)`` collision-sphere centres in the world (sample-major),
+        when a term sets ``needs_spheres``, else None
+    :param sphere_frames: the link frames that carry them
+        (:class:`~hmppi_ros.core.robot.SphereFrames`), when a term sets
+        ``needs_sphere_frames`` (a fused kernel places the spheres itself), else None
     """
 
     q: torch.Tensor
@@ -46,6 +51,8 @@ class Rollout:
     ee: Optional[Frames] = None
     q_jm: Optional[torch.Tensor] = None
     qd_jm: Optional[torch.Tensor] = None
+    spheres: Optional[torch.Tensor] = None
+    sphere_frames: Optional[object] = None
 
     @property
     def shape(self):
@@ -161,7 +168,8 @@ class CostTerm:
     """Base class: ``__call__(rollout) -> (K, H)`` weighted costs.
 
     Subclasses set ``needs_ee = True`` when they read ``rollout.ee`` so the caller computes the
-    forward kinematics once for all terms, and ``mobile_only = True`` when they mean nothing on
+    forward kinematics once for all terms, ``needs_spheres = True`` when they read
+    ``rollout.spheres`` (the collision spheres, computed in the same pass), and ``mobile_only = True`` when they mean nothing on
     a fixed base.
 
     :param cfg: the term's config section (has ``enabled`` and ``weight``)
@@ -170,6 +178,8 @@ class CostTerm:
 
     name = 'base'
     needs_ee = False
+    needs_spheres = False
+    needs_sphere_frames = False
     mobile_only = False
 
     def __init__(self, cfg, ctx):
@@ -277,6 +287,9 @@ class CostManager:
         self.terms = list(terms)
         self.names = [t.name for t in self.terms]
         self.needs_ee = any(t.needs_ee for t in self.terms)
+        #: some term may ask for the collision spheres (the level keeps kinematics for them)
+        self.uses_spheres = any(type(t).needs_spheres or type(t).needs_sphere_frames
+                                for t in self.terms)
         self.track = bool(track)
         self._last = ()
 
@@ -288,6 +301,17 @@ class CostManager:
         """
         for term in self.terms:
             term.set_goal(position, rotation)
+
+    @property
+    def needs_spheres(self):
+        """True when a term reads ``rollout.spheres`` now (a term's need can change with
+        its world: an obstacle term without obstacles needs none)."""
+        return any(t.needs_spheres for t in self.terms)
+
+    @property
+    def needs_sphere_frames(self):
+        """True when a term reads ``rollout.sphere_frames`` now."""
+        return any(t.needs_sphere_frames for t in self.terms)
 
     def set_world(self, world):
         """Hand an obstacle world (or None) to every term (rebuilds constants; not per step).
