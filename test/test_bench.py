@@ -72,3 +72,25 @@ def test_bench_runs_as_module():
     res = subprocess.run([sys.executable, '-m', 'hmppi_ros.tools.bench', '--help'],
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and '--repeats' in res.stdout and '--threads' in res.stdout
+
+
+def test_bench_world_times_the_collision_terms_against_the_plain_levels(tmp_path, capsys):
+    out = tmp_path / 'bench.json'
+    assert bench.main(['--json', str(out), '--repeats', '2', '--warmup', '1',
+                       '--world', 'wall']) == 0
+    printed = capsys.readouterr().out
+    assert 'collision terms, world' in printed and '+obstacle' in printed
+    terms = json.loads(out.read_text())['collision_terms']
+    assert terms['world'].endswith('wall.yaml')
+    assert set(terms['planner']) == {'plain', '+obstacle', '+obstacle+self_collision'}
+    assert set(terms['controller']) == {'plain', '+obstacle'}
+    assert 'obstacle' in terms['planner_costs']['+obstacle']
+    assert 'obstacle' not in terms['planner_costs']['plain']
+    for level in ('planner', 'controller'):
+        for label, ratio in terms['slowdown'][level].items():
+            assert ratio > 0 and math.isfinite(ratio), (level, label)
+
+
+def test_bench_world_rejects_an_unknown_world(capsys):
+    assert bench.main(['--repeats', '1', '--warmup', '0', '--world', 'no_such_world']) == 2
+    assert "unknown world 'no_such_world'" in capsys.readouterr().err

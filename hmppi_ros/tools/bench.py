@@ -444,7 +444,7 @@ WORLD_VARIANTS = {
 }
 
 
-def run_world(world, repeats=30, warmup=5, threads=1):
+def run_world(world, repeats=30, warmup=5, threads=1, compile_obstacle=False):
     """Time the planner and the controller with and without the collision terms, A/B.
 
     Each level is built plain (its default cost list, no world) and once per
@@ -456,6 +456,8 @@ def run_world(world, repeats=30, warmup=5, threads=1):
     :param repeats: timed calls per planner variant (the controller gets 10x)
     :param warmup: untimed calls per variant first
     :param threads: torch intra-op threads
+    :param compile_obstacle: also time the obstacle term with ``compile: true`` (the build
+        compiles it first: seconds, more on a cold Inductor cache)
     :returns: ``{'world': ..., 'planner': {label: summary}, 'controller': {...},
         'slowdown': {level: {label: median ratio to plain}}, 'cpu_slowdown': the same on
         thread CPU time, 'planner_cpu_median_ms': ..., ...}``
@@ -471,8 +473,9 @@ def run_world(world, repeats=30, warmup=5, threads=1):
             steppers = {'plain': make()}
             for extra in WORLD_VARIANTS[level]:
                 steppers['+' + '+'.join(extra)] = make(world=path, extra_costs=extra)
-            steppers['+obstacle(compiled)'] = make(world=path, extra_costs=('obstacle',),
-                                                   compile_obstacle=True)
+            if compile_obstacle:
+                steppers['+obstacle(compiled)'] = make(world=path, extra_costs=('obstacle',),
+                                                       compile_obstacle=True)
             times = {k: [] for k in steppers}
             for i in range(warmup + n):
                 for k, (call, _) in steppers.items():
@@ -823,6 +826,9 @@ def main(argv=None):
                              'terms (obstacle, self_collision) against this world (a shipped '
                              'name such as wall, or a path), alternated call by call with the '
                              'plain ones')
+    parser.add_argument('--compile', action='store_true',
+                        help='with --world: also time the obstacle term compiled '
+                             '(obstacle.compile: true)')
     sc = parser.add_argument_group('scaling')
     sc.add_argument('--scaling', action='store_true', help='run the K x H scaling grids')
     sc.add_argument('--device', choices=('cpu', 'cuda', 'auto'), default='auto',
@@ -845,6 +851,13 @@ def main(argv=None):
     warmup = args.warmup if args.warmup is not None else (2 if args.scaling else 5)
     if repeats < 1 or args.threads < 1 or warmup < 0:
         parser.error('--repeats and --threads must be >= 1, --warmup >= 0')
+    if args.world is not None:
+        from hmppi_ros.core.world import resolve_world, WorldFileError
+        try:
+            resolve_world(args.world)
+        except WorldFileError as exc:
+            print(f'hmppi bench: --world: {exc}', file=sys.stderr)
+            return 2
     if args.scaling:
         if args.budget_ms is not None and args.budget_ms <= 0:
             parser.error('--budget-ms must be > 0')
@@ -864,13 +877,8 @@ def main(argv=None):
         print(table(result))
         code = 1 if {'planner', 'controller'} & set(result.get('errors', {})) else 0
         if args.world is not None:
-            from hmppi_ros.core.world import WorldFileError
-            try:
-                result['collision_terms'] = run_world(args.world, repeats, warmup,
-                                                      args.threads)
-            except WorldFileError as exc:
-                print(f'hmppi bench: --world: {exc}', file=sys.stderr)
-                return 2
+            result['collision_terms'] = run_world(args.world, repeats, warmup, args.threads,
+                                                  args.compile)
             print(world_table(result['collision_terms']))
     if args.json:
         with open(args.json, 'w') as f:
