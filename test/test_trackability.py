@@ -221,3 +221,15 @@ def test_the_planner_evaluates_its_incoming_mean_as_sample_0():
     actions = planner._sample()
     assert torch.equal(actions[:, 0], planner.clamp_(mean.clone()))
     assert 'trackability' in plan.info['cost_terms']
+
+
+def test_weight_zero_leaves_only_the_change():
+    term = TrackabilityCost(cfg(weight=0.0, change_weight=8.0, change_window=0.0,
+                                velocity_weight=1.0, velocity_headroom=0.1), ctx())
+    qdd = np.zeros((2, 3, 7))
+    qdd[1, 1, 0] = 4.0                  # far over 2 rad/s^2, 4 off the mean: (4/4)^2 * 8 = 8
+    qd = np.full((2, 3, 7), 2.0)        # far over 0.1 qd_max: the velocity part is off too
+    c = term(rollout(qdd, qd))
+    assert np.allclose(c.numpy(), [[0.0, 0.0, 0.0], [0.0, 8.0, 0.0]], rtol=0.0, atol=1e-12)
+    none = TrackabilityCost(cfg(weight=0.0), ctx())
+    assert float(none(rollout(qdd, qd)).abs().sum()) == 0.0

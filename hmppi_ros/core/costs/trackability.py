@@ -4,43 +4,48 @@ DESIGN §5 (report section III.B, "communication between the cost function acros
 levels"): the planner should know how well the low level tracks its reference. Config section
 :class:`~hmppi_ros.core.config.TrackabilityCostConfig`; measurements in ``docs/trackability.md``.
 
-Why acceleration headroom (option b) and not the others:
+What the controller tracks badly (measured in the lock-step runner): a reference that changes.
+Each new plan starts at the measured state; the hand's deviation from it then grows through the
+0.1 s until the next plan, and it grows with how much the new plan's accelerations differ from
+the plan it replaces. Energy-MPPI follows the reference only through its warm-started sampled
+accelerations (eq. 1's PD part holds the controller's own desired state), and at its
+temperature the samples' costs differ so little that its mean moves slowly: after a replan it
+is still executing the previous plan. The planner knows that plan: it is its own incoming mean,
+shifted to now, which it evaluates as sample 0. So the term's main part (option b, the headroom
+against what the controller can correct, made concrete) is the change of the accelerations
+against sample 0 over the first planner period; it halves the deviation and the joint jerk on
+the built-in goals (``docs/trackability.md``).
 
-- Torque feasibility (``g(q) + M(q) qdd`` of eq. 1 against ``tau_max``) has nothing to act
-  on: in the lock-step runner the hierarchical stack's peak ``|tau| / tau_max`` is 0.25 on the
-  built-in goals and 0.48 under 60 N pushes, so a torque bound with any sensible headroom is
-  zero. Core also has no batched rigid-body model: PyBullet recomputes the Panda's inertias
-  from its meshes, so the masses such a term needs live only in the simulator.
-- The measured tracking error as feedback (option c) changes what the planner plans from and
-  has to arrive the same way in lock-step and over ROS: the planner's and the nodes' business
-  (``docs/trackability.md`` gives the API it would need), not a cost term's.
-- The controller's action bound ``a_c`` (``ControllerConfig.max_acceleration``, set by its
-  impedance preset) is the one hard limit of the low level the planner can know from its own
-  config: Energy-MPPI clamps its samples to ``+-a_c`` and follows the reference only through
-  them (eq. 1's PD part holds the controller's own desired state), so a reference asking for
-  more than ``a_c`` cannot be followed on time, and one using all of it leaves nothing to take
-  back a lag or a push. The planner's own bound (5 rad/s^2) exceeds ``compliant``'s 3.
+The other options, and why not:
 
-Measured (lock-step, ``docs/trackability.md``): the term does what it says (the reference's
-accelerations stay within ``rho_a a_c``) but buys no tracking in this stack: the deviation
-from the reference is the controller's own (it grows within each 0.1 s planning period and
-falls four-fold with a lower controller temperature), and halving the planner's acceleration
-bound changes it by nothing, in free motion or under pushes. It is off by default.
+- Torque feasibility (option a, ``g(q) + M(q) qdd`` of eq. 1 against ``tau_max``) has nothing
+  to act on: the stack's peak ``|tau| / tau_max`` is 0.25 on the built-in goals and 0.48 under
+  60 N pushes. Core also has no batched rigid-body model: PyBullet recomputes the Panda's
+  inertias from its meshes, so the masses such a term needs live only in the simulator.
+- The measured tracking error as feedback (option c) has to arrive the same way in lock-step
+  and over ROS and changes what the planner plans from (``docs/trackability.md`` gives the
+  API it would need); the incoming mean already tells the planner what is being tracked.
+- A bound on the reference's accelerations against the controller's own action bound ``a_c``
+  (``ControllerConfig.max_acceleration``, set by its impedance preset) is kept as a second,
+  guard part: Energy-MPPI clamps its samples to ``+-a_c``, so more than ``a_c`` cannot be
+  followed on time. It changes no measured figure here (the published reference peaks at
+  1.8-3.2 rad/s^2, under every preset's bound but compliant's 3) and is zero at ``medium``.
 
 Cost per step ``h`` of the planner's rollout (eq. 4-5, the actions ``u_h = qdd_h``; a stage
-cost of eq. 19), over the arm joints ``j``::
+cost of eq. 19), over the arm joints ``j``, with ``qdd^0`` the incoming mean (sample 0)::
 
-    c_h = weight * sum_j [ (max(|qdd_hj| - rho_a a_c, 0) / a_c)^2
+    c_h = weight * sum_j [ (max(|qdd_hj| - rho_a a_c, 0) / a_c)^2          (h < W)
                            + w_v (max(|qd_hj| - rho_v qd_max_j, 0) / qd_max_j)^2 ]
+          + w_c * sum_j ((qdd_hj - qdd^0_hj) / a_c)^2                      (h < W_c)
 
-``rho_a`` (``acceleration_headroom``) is the share of ``a_c`` the reference may use and
-``rho_v``, ``w_v`` the same for the velocity against the robot's ``qd_max`` (off by default:
-the controller clips its desired velocity to ``qd_max`` but reaching stays far below it).
-Zero within the bounds, quadratic beyond, so the planner's samples are ranked by how far they
-exceed what the controller can follow. ``window`` > 0 scores only the steps that start within
-that time of the state: the part of the reference the controller tracks before the next plan
-replaces it. Every choice (preset or explicit ``a_c``, velocity part, window) is fixed at
-construction; a call is a few elementwise passes over ``(n, K, W)`` planes.
+``rho_a`` (``acceleration_headroom``) is the share of ``a_c`` the reference may use; ``rho_v``,
+``w_v`` the same for the velocity against the robot's ``qd_max`` (off by default: reaching stays
+far below it); ``w_c`` = ``change_weight``. ``W`` and ``W_c`` are the steps that start within
+``window`` and ``change_window`` of the state (0: the whole horizon); ``change_window`` defaults
+to one planner period, the part of the reference the controller tracks before the next plan
+replaces it, so the rest of the horizon stays free to change. Every choice (preset or explicit
+``a_c``, which parts, the windows) is fixed at construction; a call is a few elementwise passes
+over ``(n, K, W)`` planes.
 """
 
 import numpy as np
@@ -99,12 +104,12 @@ def window_steps(dt, window, key='window'):
 
 @register_cost('trackability')
 class TrackabilityCost(CostTerm):
-    """Reference accelerations (and velocities) beyond what the controller can follow.
+    """Reference changes the controller lags behind, and accelerations beyond its bound.
 
     See the module docstring for the cost; symbols: ``a_c`` the controller's acceleration
     bound (:func:`controller_bound`), ``rho_a`` = ``acceleration_headroom``, ``rho_v`` =
-    ``velocity_headroom``, ``w_v`` = ``velocity_weight``, ``W`` the scored steps
-    (:func:`window_steps`).
+    ``velocity_headroom``, ``w_v`` = ``velocity_weight``, ``w_c`` = ``change_weight``, ``W`` and
+    ``W_c`` the scored steps (:func:`window_steps` of ``window`` and ``change_window``).
 
     :param cfg: :class:`~hmppi_ros.core.config.TrackabilityCostConfig`
     :param ctx: :class:`~.base.CostContext`
@@ -116,7 +121,8 @@ class TrackabilityCost(CostTerm):
         a_c = controller_bound(cfg)
         self.a_c = a_c
         self.a_lim = _fraction(cfg, 'acceleration_headroom') * a_c
-        self.a_scale = self.weight / (a_c * a_c)
+        # weight 0 switches the headroom (and velocity) part off: no pass over the rollout.
+        self.a_scale = self.weight / (a_c * a_c) if self.weight > 0.0 else None
         dt = ctx.dt.detach().cpu().numpy()
         self.steps = window_steps(dt, float(cfg.window), 'window')
         self.full = self.steps == len(dt)
@@ -125,7 +131,7 @@ class TrackabilityCost(CostTerm):
             raise ValueError(f'cost term "trackability": velocity_weight must be >= 0, '
                              f'got {w_v!r}')
         self.v_lim = self.v_scale = None
-        if w_v > 0.0:
+        if w_v > 0.0 and self.a_scale is not None:
             qd_max = self.tensor(self.robot.qd_max).reshape(-1, 1, 1)         # (n, 1, 1)
             self.v_lim = _fraction(cfg, 'velocity_headroom') * qd_max
             self.v_scale = self.weight * w_v / (qd_max * qd_max)
@@ -169,11 +175,13 @@ class TrackabilityCost(CostTerm):
 
         :param rollout: :class:`~.base.Rollout`
         """
-        c = self.excess(rollout)
-        if not self.full:
-            out = c.new_zeros(rollout.shape)
-            out[:, :self.steps] = c
-            c = out
+        if self.a_scale is None:
+            c = rollout.q.new_zeros(rollout.shape)
+        elif self.full:
+            c = self.excess(rollout)
+        else:
+            c = rollout.q.new_zeros(rollout.shape)
+            c[:, :self.steps] = self.excess(rollout)
         if self.c_scale is not None:
             c[:, :self.change_steps] += self.change(rollout)
         return c
