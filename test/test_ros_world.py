@@ -12,7 +12,11 @@
   reached and the sim counts no collision step.
 
 Real processes in an isolated ROS_DOMAIN_ID (HMPPI_TEST_DOMAINS, default 95-101), localhost
-discovery; waits are on messages and diagnostics, never fixed sleeps.
+discovery; waits are on messages and diagnostics, never fixed sleeps. The stacks that move the
+arm run the sim at half real time (HMPPI_WORLD_PACE, as test_ros_wipe): the figures are sim-time
+physics, the pace only gives a starved planner and controller more wall time (at a load of 9
+on the 2-core machine and pace 1, a controller starved to 50-80 Hz flipped the wrist and the
+wall goal was not reached in 240 s).
 """
 
 import math
@@ -46,6 +50,8 @@ HAND_TOLERANCE_M = 0.02
 PLANNER_COSTS = ('costs:=[pose, equilibrium, joint_limits, stop, velocity, terminal_pose, '
                  'straight_line, obstacle]')
 CONTROLLER_COSTS = 'costs:=[energy, joint_limits, velocity, obstacle]'
+PACE = float(os.environ.get('HMPPI_WORLD_PACE', '0.5'))   # sim s per wall s
+PACED = f'real_time_pace:={PACE:.3f}'
 
 
 def wall_goal(name='over_mid'):
@@ -81,7 +87,7 @@ def shows(diags, name, key, expected, atol=1e-4):
 
 
 def test_task_pose_over_ros_reaches_the_goal_from_goal_pose(start_stack):
-    s, obs = start_stack('fixed', overrides={'controller': TASK_POSE})
+    s, obs = start_stack('fixed', overrides={'sim': [PACED], 'controller': TASK_POSE})
     diags = obs.watch('/diagnostics', DiagnosticArray, keep=300)
     poses = obs.watch('/ee_pose', PoseStamped, keep=200)
     pub = obs.node.create_publisher(PoseStamped, 'goal_pose', bn.QOS_RELIABLE)
@@ -118,7 +124,7 @@ def test_task_pose_over_ros_reaches_the_goal_from_goal_pose(start_stack):
         return p is not None and p['goal_reached'] is True \
             and np.allclose(p['goal_position'], GOAL_POSITION) \
             and max(hand_errors()) < HAND_TOLERANCE_M
-    assert obs.spin_until(reached, 180, s), \
+    assert obs.spin_until(reached, 60 + 60 / PACE, s), \
         f'goal not reached: {latest_status(diags, PLANNER)}, hand error over the last 0.25 s ' \
         f'{max(hand_errors()):.4f} m\n{s.logs()}'
     errors = hand_errors()
@@ -193,7 +199,7 @@ def test_wall_world_goal_behind_it_reached_without_collision(start_stack):
     pos, quat = wall_goal('over_mid')
     world = 'world_file:=wall'
     s, obs = start_stack('fixed', overrides={
-        'sim': [world],
+        'sim': [world, PACED],
         'planner': [world, PLANNER_COSTS, f'goal_position:={fmt(pos)}',
                     f'goal_orientation:={fmt(quat)}'],
         'controller': [world, CONTROLLER_COSTS]})
@@ -202,7 +208,7 @@ def test_wall_world_goal_behind_it_reached_without_collision(start_stack):
     def reached():
         p = latest_status(diags, PLANNER)
         return p is not None and p['goal_reached'] is True
-    assert obs.spin_until(reached, 240, s), \
+    assert obs.spin_until(reached, 60 + 120 / PACE, s), \
         f'goal not reached: {latest_status(diags, PLANNER)}\n{s.logs()}'
     # The sim's report after the reach (its 1 Hz diagnostics may lag the planner's).
     n = len(diags)
