@@ -239,7 +239,8 @@ class TrackabilityCostConfig:
     """
 
     enabled: bool = param(False, 'use this cost term')
-    weight: float = param(100.0, 'weight of the squared excess, as a fraction of a_c', lo=0.0)
+    weight: float = param(100.0, 'headroom part: weight of the squared excess over rho_a a_c, '
+                          'as a fraction of a_c (0: headroom and velocity parts off)', lo=0.0)
     impedance: str = param('medium', "the controller's impedance preset, whose max_acceleration "
                            'is a_c (match hmppi_controller impedance); empty: max_acceleration',
                            choices=('', 'stiff', 'medium', 'compliant'))
