@@ -33,7 +33,8 @@ hmppi_planner:
     max_dt: 0.1               # s (STORM: 0.2); 0.8 s look-ahead reaches goals faster
     goal_position: [0.5, 0.2, 0.4]            # m, world
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
-    costs: [pose, equilibrium, joint_limits, stop, velocity, terminal_pose, straight_line]
+    costs: [pose, equilibrium, joint_limits, stop, velocity, terminal_pose, straight_line,
+            obstacle]
     noise_scales: [1.0, 0.3, 0.1]   # std groups of the Halton-knot library: explore + refine
     # Motion quality (docs/motion.md, issue 17): a terminal pose cost (eq. 19), the hand held
     # near the straight start-goal segment and a softer update (beta 1 instead of 0.05):
@@ -55,6 +56,12 @@ hmppi_planner:
       weight: 0.3             # eta, 1/rad
     velocity:
       weight: 0.3             # damps null-space drift of the near-greedy update
+    # Obstacles (issue 11, docs/obstacles.md): zero cost while no world_file is set. The
+    # collision spheres keep this far from the world's forbidden obstacles; the controller's
+    # margin is smaller, so it never fights a reference the planner already keeps clear.
+    obstacle:
+      weight: 1000.0          # 1/m per sphere of intrusion into the margin
+      margin: 0.03            # m
 
 hmppi_controller:
   ros__parameters:
@@ -71,7 +78,10 @@ hmppi_controller:
     # on a 2-core machine where medium gave 6-8 cm, so it is not the default yet. To choose the
     # four yourself, set impedance: '' and list them.
     impedance: medium
-    costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
+    costs: [energy, joint_limits, velocity, obstacle]   # add task_pose: the planner's goal
+    obstacle:                 # keeps clear while tracking and after a push (docs/obstacles.md)
+      weight: 1000.0          # 1/m per sphere of intrusion into the margin
+      margin: 0.02            # m, below the planner's 0.03
     energy:
       path_weight: 200.0      # c_p, distance to the reference polyline
       progress_weight: 1.0    # c_q, phi = arc length to go (small: never outrun the planner)

@@ -26,7 +26,7 @@ hmppi_planner:
     goal_position: [2.0, 0.5, 0.6]            # m, world: outside the arm's reach at start
     goal_orientation: [1.0, 0.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, base_goal, joint_limits, stop, velocity, coordination,
-            terminal_pose, straight_line, base_smoothness]
+            terminal_pose, straight_line, base_smoothness, obstacle]
     max_dt: 0.2               # s, 1.3 s look-ahead: the base needs it to approach far goals
     noise_scales: [1.0, 0.3, 0.1]
     velocity:
@@ -49,6 +49,11 @@ hmppi_planner:
       enabled: false
       axis_weights: [1.0, 1.0, 0.3]
       yaw_rate_weight: 0.0
+    # Obstacles (issue 11, docs/obstacles.md): arm and base spheres against the world file's
+    # obstacles; zero cost while no world_file is set.
+    obstacle:
+      weight: 1000.0          # 1/m per sphere of intrusion into the margin
+      margin: 0.03            # m
 
 hmppi_controller:
   ros__parameters:
@@ -61,7 +66,10 @@ hmppi_controller:
     base_noise_std: [0.05, 0.05, 0.1]   # m/s, m/s, rad/s (a jerky base shakes the arm)
     base_max_acceleration: [2.0, 2.0, 6.0]   # m/s^2, rad/s^2: rate limit of the twist command
     max_acceleration: 10.0    # rad/s^2
-    costs: [energy, joint_limits, velocity]   # add task_pose to blend in the planner's goal
+    costs: [energy, joint_limits, velocity, obstacle]   # add task_pose: the planner's goal
+    obstacle:                 # keeps clear while tracking and after a push (docs/obstacles.md)
+      weight: 1000.0          # 1/m per sphere of intrusion into the margin
+      margin: 0.02            # m, below the planner's 0.03
     energy:
       path_weight: 200.0      # c_p, distance to the reference polyline
       progress_weight: 1.0    # c_q, phi = arc length to go (small: never outrun the planner)
