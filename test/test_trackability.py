@@ -170,16 +170,16 @@ def test_listed_in_the_planner_costs_it_is_built_only_when_enabled():
 
 
 def test_change_against_the_incoming_plan_by_hand():
-    # a_c = 4, w_c = 8; rho_a = 1 keeps the headroom part at zero. A 0.15 s change window on
+    # w_c = 0.5 s^4/rad^2; rho_a = 1 keeps the headroom part at zero. A 0.15 s change window on
     # 0.1 s steps starts two steps (0 and 0.1 s).
-    term = TrackabilityCost(cfg(acceleration_headroom=1.0, change_weight=8.0,
+    term = TrackabilityCost(cfg(acceleration_headroom=1.0, change_weight=0.5,
                                 change_window=0.15), ctx())
     assert term.change_steps == 2
     qdd = np.zeros((3, 3, 7))
     qdd[:, :, 0] = 0.5                  # every sample shares the mean's 0.5 on joint 1
-    qdd[1, 0, 2] = 1.0                  # 1 off the mean at step 0: (1/4)^2 * 8 = 0.5
+    qdd[1, 0, 2] = 1.0                  # 1 off the mean at step 0: 1^2 * 0.5 = 0.5
     qdd[1, 2, 2] = 2.0                  # past the window: 0
-    qdd[2, 1, 5] = -2.0                 # 2 off at step 1: (2/4)^2 * 8 = 2
+    qdd[2, 1, 5] = -2.0                 # 2 off at step 1: 2^2 * 0.5 = 2
     qdd[2, 1, 6] = 1.0                  # and 1 off on another joint: + 0.5
     c = term(rollout(qdd))
     expected = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 2.5, 0.0]])
@@ -193,8 +193,8 @@ def test_change_against_the_incoming_plan_by_hand():
 
 def test_change_adds_to_the_headroom_part():
     # Sample 1 is 1 rad/s^2 over 2 (rho_a 0.5 of 4) and 3 off the mean (0) at step 0:
-    # 10 * (1/4)^2 + 2 * (3/4)^2 = 0.625 + 1.125.
-    term = TrackabilityCost(cfg(change_weight=2.0, change_window=0.0, window=0.05), ctx())
+    # 10 * (1/4)^2 + 0.125 * 3^2 = 0.625 + 1.125.
+    term = TrackabilityCost(cfg(change_weight=0.125, change_window=0.0, window=0.05), ctx())
     qdd = np.zeros((2, 3, 7))
     qdd[1, 0, 4] = 3.0
     qdd[1, 2, 4] = 3.0                  # outside the headroom window: only the change, 1.125
@@ -209,7 +209,7 @@ def test_the_planner_evaluates_its_incoming_mean_as_sample_0():
     from hmppi_ros.core.types import RobotState
     p = from_params(PlannerConfig, {'num_samples': 32, 'num_zero_samples': 2,
                                     'costs': ['pose', 'trackability'],
-                                    'trackability': {'enabled': True, 'change_weight': 100.0}})
+                                    'trackability': {'enabled': True, 'change_weight': 3.0}})
     planner = StormPlanner(p)
     robot = load_robot('fixed')
     for i in range(3):
@@ -224,12 +224,21 @@ def test_the_planner_evaluates_its_incoming_mean_as_sample_0():
 
 
 def test_weight_zero_leaves_only_the_change():
-    term = TrackabilityCost(cfg(weight=0.0, change_weight=8.0, change_window=0.0,
+    term = TrackabilityCost(cfg(weight=0.0, change_weight=0.5, change_window=0.0,
                                 velocity_weight=1.0, velocity_headroom=0.1), ctx())
     qdd = np.zeros((2, 3, 7))
-    qdd[1, 1, 0] = 4.0                  # far over 2 rad/s^2, 4 off the mean: (4/4)^2 * 8 = 8
+    qdd[1, 1, 0] = 4.0                  # far over 2 rad/s^2, 4 off the mean: 4^2 * 0.5 = 8
     qd = np.full((2, 3, 7), 2.0)        # far over 0.1 qd_max: the velocity part is off too
     c = term(rollout(qdd, qd))
     assert np.allclose(c.numpy(), [[0.0, 0.0, 0.0], [0.0, 8.0, 0.0]], rtol=0.0, atol=1e-12)
     none = TrackabilityCost(cfg(weight=0.0), ctx())
     assert float(none(rollout(qdd, qd)).abs().sum()) == 0.0
+
+
+def test_change_part_does_not_scale_with_the_preset():
+    # The same change costs the same under every preset: w_c is in s^4/rad^2.
+    qdd = np.zeros((2, 3, 7))
+    qdd[1, 0, 0] = 2.0                  # 2 off the mean: 2^2 * 3 = 12
+    for preset in ('stiff', 'medium', 'compliant'):
+        term = TrackabilityCost(cfg(impedance=preset, weight=0.0, change_weight=3.0), ctx())
+        assert float(term(rollout(qdd))[1, 0]) == pytest.approx(12.0, rel=1e-12)

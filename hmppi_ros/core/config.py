@@ -234,7 +234,7 @@ class TrackabilityCostConfig:
 
     Per step: ``weight * sum_j (max(|qdd_j| - rho_a a_c, 0) / a_c)^2`` (+ the same on the
     velocity against ``rho_v qd_max`` when ``velocity_weight`` > 0) + ``w_c sum_j ((qdd_j -
-    qdd_prev_j) / a_c)^2`` (the change against the incoming plan), ``a_c`` the controller's
+    qdd_prev_j)^2`` (the change against the incoming plan), ``a_c`` the controller's
     acceleration bound; docs/trackability.md.
     """
 
@@ -256,9 +256,9 @@ class TrackabilityCostConfig:
     window: float = param(0.0, 'score only the steps that start within this time of the state '
                           '(the part the controller tracks before the next plan); 0: all',
                           's', lo=0.0)
-    change_weight: float = param(0.0, 'w_c, weight of the change of the reference acceleration '
-                                 'against the incoming plan (what the controller is tracking '
-                                 'now), as a fraction of a_c (0: off)', lo=0.0)
+    change_weight: float = param(0.0, 'w_c, weight of the squared change of the reference '
+                                 'acceleration against the incoming plan (what the controller '
+                                 'is tracking now; 0: off)', 's^4/rad^2', lo=0.0)
     change_window: float = param(0.1, 'the change is scored on the steps that start within this '
                                  'time of the state (one planner period); 0: all', 's', lo=0.0)
 

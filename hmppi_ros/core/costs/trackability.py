@@ -36,11 +36,14 @@ cost of eq. 19), over the arm joints ``j``, with ``qdd^0`` the incoming mean (sa
 
     c_h = weight * sum_j [ (max(|qdd_hj| - rho_a a_c, 0) / a_c)^2          (h < W)
                            + w_v (max(|qd_hj| - rho_v qd_max_j, 0) / qd_max_j)^2 ]
-          + w_c * sum_j ((qdd_hj - qdd^0_hj) / a_c)^2                      (h < W_c)
+          + w_c * sum_j (qdd_hj - qdd^0_hj)^2                              (h < W_c)
 
 ``rho_a`` (``acceleration_headroom``) is the share of ``a_c`` the reference may use; ``rho_v``,
 ``w_v`` the same for the velocity against the robot's ``qd_max`` (off by default: reaching stays
-far below it); ``w_c`` = ``change_weight``. ``W`` and ``W_c`` are the steps that start within
+far below it); ``w_c`` = ``change_weight``, in s^4/rad^2 and not scaled by ``a_c`` (how fast the
+controller's mean follows a change depends on its sampling, not on its bound: scaled by
+``1 / a_c^2``, the weight that suited ``medium`` was eleven times too strong for ``compliant``
+and reached 1 of 10 goals). ``W`` and ``W_c`` are the steps that start within
 ``window`` and ``change_window`` of the state (0: the whole horizon); ``change_window`` defaults
 to one planner period, the part of the reference the controller tracks before the next plan
 replaces it, so the rest of the horizon stays free to change. Every choice (preset or explicit
@@ -139,7 +142,7 @@ class TrackabilityCost(CostTerm):
         if not (np.isfinite(w_c) and w_c >= 0.0):
             raise ValueError(f'cost term "trackability": change_weight must be >= 0, '
                              f'got {w_c!r}')
-        self.c_scale = w_c / (a_c * a_c) if w_c > 0.0 else None
+        self.c_scale = w_c if w_c > 0.0 else None
         self.change_steps = window_steps(dt, float(cfg.change_window), 'change_window')
 
     def excess(self, rollout):
@@ -160,7 +163,7 @@ class TrackabilityCost(CostTerm):
     def change(self, rollout):
         """Change of the accelerations against sample 0 on the change window, ``(K, W_c)``.
 
-        ``w_c sum_j ((qdd_hj - qdd_0hj) / a_c)^2``: sample 0 is the incoming mean (both MPPI
+        ``w_c sum_j (qdd_hj - qdd_0hj)^2``: sample 0 is the incoming mean (both MPPI
         levels evaluate it first, :meth:`~hmppi_ros.core.storm.StormPlanner._sample`), i.e. the
         previous plan shifted to now, the reference the controller is tracking.
 
