@@ -781,8 +781,8 @@ def _write_report(out, exp, trials, summary, meta, figures, strips):
                            for k, v in params.items()) or 'none'),
               f'- World: {_world_text(meta)}',
               f'- Goals: {meta.get("goals_file") or _builtin_goals_text(meta)}; '
-              f'{len({t["goal"] for t in trials})} goals x {len(modes)} modes = {len(trials)} '
-              'trials',
+              f'{len({t["goal"] for t in trials})} goals x {len(modes)} '
+              f'{"runs" if labels else "modes"} = {len(trials)} trials',
               f'- Machine: {_machine_text(meta["machine"])}. Wall-clock compute times are '
               'pessimistic on this shared 2-core CPU (other jobs run beside it); sim-time '
               'results are not affected.',
@@ -1039,6 +1039,8 @@ def _obstacles_section(trials, summary, modes, meta):
             row.append('; '.join(
                 f'{"reached" if t["success"] else "not reached"}, '
                 f'{_count(t.get("collisions"))} steps, {clearance(t.get("min_clearance_m"))}'
+                + (f', push: max dev. {clearance(t.get("max_deviation_after_push_m"))}'
+                   if t.get('pushes') else '')
                 for t in sel) or '-')
         per_goal.append(row)
     pushed = any(t.get('pushes') for t in trials)
