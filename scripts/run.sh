@@ -237,7 +237,11 @@ for pid in "${pids[@]}"; do status_args+=(--pid "$pid"); done
 if [ "$view" = 1 ]; then
   # Beside the nodes (stopped with them), not watched by the status monitor: a closed view
   # does not end the run.
-  start view hmppi view --view-port "$view_port"
+  view_args=(--view-port "$view_port")
+  # The world's obstacles (or the task's table) drawn in the page too.
+  if [ -n "$world" ]; then view_args+=(--world "$world")
+  elif [ -n "$task" ]; then view_args+=(--world "$task"); fi
+  start view hmppi view "${view_args[@]}"
   for _ in $(seq 120); do
     grep -q 'open http' "$logdir/view.log" 2>/dev/null && break
     alive "${pids[-1]}" || break
