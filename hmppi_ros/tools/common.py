@@ -5,6 +5,7 @@ those modules import these helpers without importing the dispatcher back.
 """
 
 import importlib
+import math
 import os
 
 EXIT_OK, EXIT_FAIL, EXIT_TIMEOUT, EXIT_CRASH = 0, 1, 2, 3
@@ -71,4 +72,10 @@ def status_line(diag):
         f'{_fmt(plan.get("compute_ms_p50"), ".0f", " ms")}',
         'goal ' + ('reached' if reached is True else '-' if reached is None else 'pending'),
     ]
+    # With a world (DESIGN §7): physics steps in forbidden contact and the nearest approach.
+    if sim.get('obstacles'):
+        clear = sim.get('min_clearance_m')
+        near = ('-' if not isinstance(clear, (int, float)) or math.isinf(clear)
+                else f'{100.0 * clear:.1f} cm')
+        parts.append(f'collisions {_fmt(sim.get("collisions"), "d")}, clearance {near}')
     return ' | '.join(parts)
