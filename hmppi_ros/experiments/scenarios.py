@@ -1088,7 +1088,8 @@ def plot_obstacle_summary(trials, path):
         axes[1].bar(x + j * w, clr, w, color=color)
     for ax in axes:
         ax.set_xticks(x + 0.4 - w / 2)
-        ax.set_xticklabels([str(g).replace('/', '\n') for g in goals], fontsize=7)
+        ax.set_xticklabels([str(g).replace('/', '\n') for g in goals], fontsize=7,
+                           rotation=25, ha='right')
         ax.grid(True, axis='y', alpha=0.3)
     axes[0].set_ylabel('collision steps (1 ms each)')
     axes[1].set_ylabel('min clearance to a forbidden obstacle [cm]')
