@@ -399,7 +399,11 @@ class MPPI:
                 rollout.ee = self._fk(q, base)
         if self.keep_rollouts:
             self._last = (rollout, q0, base0, None)
-        return self.costs(rollout), rollout
+        costs = self.costs(rollout)
+        # The link frames (~9 MB at 1000 x 20) are for the costs only: dropped now, so a kept
+        # rollout does not pin them and the allocator reuses their memory next step.
+        rollout.sphere_frames = rollout.spheres = None
+        return costs, rollout
 
     def update(self, actions, costs):
         """Weight the samples and blend the mean (eq. 19, 25-27), behind the non-finite guard.

@@ -237,6 +237,10 @@ class ObstacleCost(_SphereTerm):
         self.radii = self.kin.sphere_radii[self._rows]
         self.reach = (self.margin + self.radii)[:, None]      # (S, 1): margin plus radius
         self._rows_np = self.sphere_rows
+        if not self._rows_np:
+            # Every sphere stays clear whatever the joints do (a world out of reach).
+            self._empty, self.needs_spheres, self.needs_sphere_frames = True, False, False
+            fused = False
         self._q_lin = None                                     # the model follows the rows
         if fused:
             self._fused_parts()
