@@ -497,32 +497,37 @@ def test_shipped_world_starts_clear_and_blocks_every_goal(name):
 
 @pytest.mark.parametrize('name', ['fixed', 'mobile'])
 def test_level_shares_one_sphere_pass_with_the_terms(name):
-    """The MPPI level's spheres (one chain pass with the hand frames) give the terms the same
-    costs as their own kinematics, and the hand frames stay those of forward_world."""
+    """The level's one chain pass (hand frames and sphere-carrying link frames) gives the
+    terms the same costs as their own kinematics, and the hand frames of forward_world."""
     from hmppi_ros.core.config import config_path, load_config
     from hmppi_ros.core.storm import StormPlanner
     cfg = load_config(config_path(name), 'hmppi_planner')
     cfg.num_samples, cfg.world_file = 16, 'wall' if name == 'fixed' else 'mobile_wall'
-    cfg.costs = list(cfg.costs) + ['obstacle', 'self_collision']
+    cfg.costs = [c for c in cfg.costs if c not in ('obstacle', 'self_collision')] + [
+        'obstacle', 'self_collision']
     planner = StormPlanner(cfg)
+    assert planner.needs_spheres
     g = torch.Generator().manual_seed(5)
     robot = planner.robot
     q0 = torch.as_tensor(robot.ready_q, dtype=torch.float32)
     actions = 2.0 * torch.randn(planner.actions.shape, generator=g)
     base0 = torch.tensor([0.3, -0.2, 0.4]) if robot.mobile else None
     costs, rollout = planner.evaluate(actions, q0, torch.zeros_like(q0), base0)
-    assert rollout.spheres.shape[0] == ArmKinematics(robot).n_spheres
+    assert rollout.sphere_frames is None and rollout.spheres is None     # dropped after use
+    qr = rollout.q.reshape(-1, robot.n_joints)
+    br = None if rollout.base is None else rollout.base.reshape(-1, 3)
+    ee, frames = planner.kinematics.forward_world_with_frames(qr, br)
+    shared = Rollout(rollout.q, rollout.qd, rollout.qdd, rollout.dt, rollout.base,
+                     rollout.base_vel, ee, spheres=planner.kinematics.centres_from_frames(frames))
+    assert shared.spheres.shape[0] == ArmKinematics(robot).n_spheres
     own = Rollout(rollout.q, rollout.qd, rollout.qdd, rollout.dt, rollout.base,
                   rollout.base_vel, None)
     for term in planner.terms:
         if term.name in ('obstacle', 'self_collision'):
-            assert torch.allclose(term(rollout), term(own), atol=1e-4), term.name
-    kin = ArmKinematics(robot)
-    qr = rollout.q.reshape(-1, robot.n_joints)
-    br = None if rollout.base is None else rollout.base.reshape(-1, 3)
-    ref = kin.forward_world(qr, br)
-    assert torch.allclose(rollout.ee.p, ref.p, atol=1e-5)
-    assert torch.allclose(rollout.ee.z, ref.z, atol=1e-5)
+            assert torch.allclose(term(shared), term(own), atol=1e-4), term.name
+    ref = ArmKinematics(robot).forward_world(qr, br)
+    assert torch.allclose(ee.p, ref.p, atol=1e-5)
+    assert torch.allclose(ee.z, ref.z, atol=1e-5)
 
 
 @pytest.mark.parametrize('name', ['fixed', 'mobile'])
@@ -555,3 +560,25 @@ def test_linearised_obstacle_term_stays_close_to_the_exact_one(name):
     assert lin._q_lin == first
     lin(rollout_of(q + 0.05, base))                               # beyond: a new model
     assert lin._q_lin != first
+
+
+def test_compiled_obstacle_kernel_matches_the_eager_term():
+    """obstacle.compile: the fused kernel (spheres placed from the link frames inside it)
+    gives the eager term's costs on a planner's rollouts (float32 rounding only)."""
+    from hmppi_ros.core.config import config_path, load_config
+    from hmppi_ros.core.storm import StormPlanner
+    cfg = load_config(config_path('fixed'), 'hmppi_planner')
+    cfg.num_samples, cfg.world_file = 32, 'wall'
+    cfg.obstacle.compile, cfg.obstacle.margin = True, 0.2     # a margin that costs many states
+    planner = StormPlanner(cfg)
+    term = next(t for t in planner.terms if t.name == 'obstacle')
+    assert term.compile and term.needs_sphere_frames and not term.needs_spheres
+    g = torch.Generator().manual_seed(9)
+    q0 = torch.as_tensor(planner.robot.ready_q, dtype=torch.float32)
+    actions = 3.0 * torch.randn(planner.actions.shape, generator=g)
+    rollout = planner.integrator.rollout_joint_major(q0, torch.zeros_like(q0), actions)
+    fused = term(rollout)                      # no frames on the rollout: its own pass
+    term.needs_sphere_frames = False           # the eager path on the same rollout
+    eager = term(rollout)
+    assert int((eager > 0).sum()) > 100
+    assert torch.allclose(fused, eager, rtol=1e-4, atol=1e-3)
