@@ -22,3 +22,13 @@ def test_status_line_shows_collisions_and_clearance_with_a_world():
     assert status_line(diag).endswith('goal pending | collisions 3, clearance 3.1 cm')
     diag['hmppi_sim: sim']['min_clearance_m'] = float('inf')     # nothing within 0.3 m
     assert status_line(diag).endswith('collisions 3, clearance -')
+
+
+def test_ros_trials_take_collisions_from_the_sim_diagnostics():
+    from hmppi_ros.experiments.ros_runner import sim_collisions
+    diag = {**BASE, 'hmppi_sim: sim': {'collisions': 4, 'min_clearance_m': -0.002}}
+    assert sim_collisions(diag, world=True) == {'collisions': 4, 'min_clearance_m': -0.002}
+    assert sim_collisions(diag, world=False) == {'collisions': 0, 'min_clearance_m': None}
+    far = {'hmppi_sim: sim': {'collisions': 0, 'min_clearance_m': float('inf')}}
+    assert sim_collisions(far, world=True) == {'collisions': 0, 'min_clearance_m': None}
+    assert sim_collisions(BASE, world=True) == {'collisions': None, 'min_clearance_m': None}

@@ -16,6 +16,7 @@ few ms late), compute times are the nodes' own 1 Hz diagnostics (median per wind
 snapshots can be rendered (the world lives in another process).
 """
 
+import math
 from pathlib import Path
 import tempfile
 import time
@@ -142,13 +143,30 @@ class RosRunner(TrialRunner):
             stack.stop()
         rec.info['wall_s'] = time.perf_counter() - wall0
         rec.info['logs'] = str(self.log_dir / f'trial_{trial_index}')
-        # The sim node does not publish its collision count (it lives in another process):
-        # without a world there is nothing to count (0, as in lock-step); with one the fields
-        # say "not measured" (None) rather than a zero nobody counted.
-        counted = not self.sim_cfg.world_file
-        rec.info['collisions'] = 0 if counted else None
-        rec.info['min_clearance_m'] = None
+        rec.info.update(sim_collisions(rec.info.get('diagnostics', {}),
+                                       bool(self.sim_cfg.world_file)))
         return rec
+
+
+def sim_collisions(diagnostics, world):
+    """The trial's ``collisions`` and ``min_clearance_m`` from the sim's ``/diagnostics``.
+
+    The sim counts forbidden contact steps and the nearest approach since its start (a fresh
+    stack per trial); the newest 1 Hz report seen in the trial is used, so up to a second of
+    the trial's end may be missing. Without a world there is nothing to count (0 and None, as
+    in lock-step); with one but no report carrying the counts, both are None (not measured).
+
+    :param diagnostics: merged :func:`~hmppi_ros.ros.msgs.diagnostics_dict` values
+    :param world: whether the trial had a world file
+    :returns: ``{'collisions': int | None, 'min_clearance_m': float | None}``
+    """
+    if not world:
+        return {'collisions': 0, 'min_clearance_m': None}
+    sim = next((v for k, v in diagnostics.items() if k.startswith('hmppi_sim')), {})
+    count, clear = sim.get('collisions'), sim.get('min_clearance_m')
+    number = isinstance(clear, (int, float)) and not isinstance(clear, bool)
+    return {'collisions': int(count) if isinstance(count, (int, float)) else None,
+            'min_clearance_m': float(clear) if number and math.isfinite(clear) else None}
 
 
 class _Trial:
