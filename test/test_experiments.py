@@ -257,6 +257,17 @@ def test_short_hierarchical_trial_reaches_goal():
     # Holding over the 0.35 s watched after the hold began: inside the 1 cm tolerance.
     assert m['held_s'] == pytest.approx(0.25 + 0.1, abs=0.002)
     assert m['held_max_error_m'] < 0.01
+    assert m['settled_max_error_m'] is None            # watched 0.35 s, not the 1 s to settle
+
+
+def test_settled_hold_is_measured_from_a_second_after_the_reach():
+    rec = runner().run(near_goal(), timeout=8.0, settle=2.0)
+    m = rec.metrics()
+    assert m['success'] and m['held_s'] == pytest.approx(2.25, abs=0.002)
+    # Settled: inside the 5 mm issue 15 asks for, no worse than the whole hold, and bounding
+    # the last sample of the window.
+    assert m['final_position_error_m'] <= m['settled_max_error_m'] < 0.005
+    assert m['settled_max_error_m'] <= m['held_max_error_m'] < 0.01
 
 
 def test_unreached_trial_has_no_holding_figure():

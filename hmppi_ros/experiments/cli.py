@@ -62,7 +62,8 @@ def build_parser(prog='hmppi experiment'):
     p.add_argument('--no-snapshots', action='store_true', help='skip the snapshot strips')
     p.add_argument('--settle', type=float, metavar='S', help='keep each trial running S sim '
                    'seconds after it reached its goal (default 0.3); results give '
-                   'held_max_error_m, the largest position error over them')
+                   'held_max_error_m, the largest position error over them, and '
+                   'settled_max_error_m, the same from 1 s after the hold started')
     p.add_argument('--record', action='store_true', help='save each trial as DIR/recordings/'
                    'MODE_NN_GOAL.mcap (ROS 2 schemas; replay: hmppi view --replay FILE)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',

@@ -36,6 +36,8 @@ from . import metrics
 from ..core.tracking import TrajectoryTracker
 
 MODES = ('hierarchical', 'single_level', 'single_level_1khz')
+#: s after a hold's start from which ``settled_max_error_m`` watches the position error
+SETTLE_S = 1.0
 
 
 def merge_params(base, override):
@@ -230,6 +232,10 @@ class TrialRecord:
             'held_max_error_m': (None if start is None
                                  else float(s['pos_err'][t >= start].max())),
             'held_s': None if start is None else float(t[-1] - start),
+            # The same once settled: from SETTLE_S after the hold's start (the hold starts at
+            # up to pos_tol, 1 cm; issue 15 asks for 5 mm over 5 s: run --settle 6).
+            'settled_max_error_m': (None if start is None or t[-1] < start + SETTLE_S
+                                    else float(s['pos_err'][t >= start + SETTLE_S].max())),
             'max_deviation_m': float(s['ref_dev'].max()),
             'max_deviation_after_push_m': max(dev_after) if dev_after else None,
             'recovery_time_s': (None if not recov or any(r is None for r in recov)
