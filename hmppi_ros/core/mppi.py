@@ -265,13 +265,8 @@ class MPPI:
         self.keep_rollouts = bool(keep_rollouts)
         self.costs = CostManager(build_costs(cfg.costs, cfg, ctx), track=self.keep_rollouts)
         self.terms = self.costs.terms
-        for term in self.terms:
-            warm_up = getattr(term, 'warm_up', None)
-            if warm_up is not None:
-                warm_up(self.num_samples, self.horizon)
         self.needs_ee = self.costs.needs_ee
-        self.needs_spheres = self.costs.needs_spheres
-        self.needs_sphere_frames = self.costs.needs_sphere_frames
+        self._prepare_terms()
         self.kinematics = None
         self._fk = None
         if self.needs_ee or self.costs.uses_spheres or kinematics:
@@ -323,10 +318,11 @@ class MPPI:
         """
         self.world = world
         self.costs.set_world(world)
-        for term in self.terms:
-            warm_up = getattr(term, 'warm_up', None)
-            if warm_up is not None:
-                warm_up(self.num_samples, self.horizon)
+        self._prepare_terms()
+
+    def _prepare_terms(self):
+        """Let the terms compile for this problem size; read what they need from a rollout."""
+        self.costs.warm_up(self.num_samples, self.horizon)
         self.needs_spheres = self.costs.needs_spheres
         self.needs_sphere_frames = self.costs.needs_sphere_frames
 

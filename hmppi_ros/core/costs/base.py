@@ -217,6 +217,13 @@ class CostTerm:
         :param rotation: ``(3, 3)`` tensor, world
         """
 
+    def warm_up(self, num_samples, horizon):
+        """Prepare for ``(K, H)`` rollouts (compile kernels); most terms keep this no-op.
+
+        :param num_samples: K
+        :param horizon: H
+        """
+
     def set_world(self, world):
         """Receive a new obstacle world; terms that ignore the world keep this no-op.
 
@@ -312,6 +319,15 @@ class CostManager:
     def needs_sphere_frames(self):
         """True when a term reads ``rollout.sphere_frames`` now."""
         return any(t.needs_sphere_frames for t in self.terms)
+
+    def warm_up(self, num_samples, horizon):
+        """Let every term prepare for ``(K, H)`` rollouts (at construction, not per step).
+
+        :param num_samples: K
+        :param horizon: H
+        """
+        for term in self.terms:
+            term.warm_up(num_samples, horizon)
 
     def set_world(self, world):
         """Hand an obstacle world (or None) to every term (rebuilds constants; not per step).
