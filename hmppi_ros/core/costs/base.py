@@ -169,8 +169,9 @@ class CostTerm:
 
     Subclasses set ``needs_ee = True`` when they read ``rollout.ee`` so the caller computes the
     forward kinematics once for all terms, ``needs_spheres = True`` when they read
-    ``rollout.spheres`` (the collision spheres, computed in the same pass), and ``mobile_only = True`` when they mean nothing on
-    a fixed base.
+    ``rollout.spheres`` and ``needs_sphere_frames = True`` when they read
+    ``rollout.sphere_frames`` (the collision spheres and their link frames, computed in the
+    same pass), and ``mobile_only = True`` when they mean nothing on a fixed base.
 
     :param cfg: the term's config section (has ``enabled`` and ``weight``)
     :param ctx: :class:`CostContext`
