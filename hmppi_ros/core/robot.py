@@ -82,10 +82,12 @@ class SphereFrames:
     :param links: ``[(a, b, centres (b - a, 3), frame)]``: spheres ``a:b`` (arm order) sit at
         ``centres`` in ``frame`` (:class:`Frames`, ``(3, N)``, arm base frame)
     :param base: ``(N, 3)`` base poses ``x, y, yaw`` (world) or None
+    :param n: number of states ``N``
     """
 
     links: list
-    base: Optional[torch.Tensor] = None
+    base: Optional[torch.Tensor]
+    n: int
 
 
 def _sparse_terms(coeffs, tol=1e-9):
@@ -362,15 +364,14 @@ class ArmKinematics:
         jac = (moved * self._sphere_after).transpose(0, 2, 1)             # (S, 3, n)
         return centres, np.ascontiguousarray(jac)
 
-    def _run(self, q, program, n_points=0, frames=None):
-        """Run a compiled program; sphere runs fill ``points`` or, given, the ``frames`` list."""
+    def _run(self, q, program, frames=None):
+        """Run a compiled program; each run of spheres appends its frame to ``frames``."""
         qt = q.T  # (n_joints, N) so each joint angle is a contiguous row
         n = q.shape[0]
         one = torch.ones(1, n, dtype=q.dtype, device=q.device).expand(3, n)
         eye = torch.eye(3, dtype=q.dtype, device=q.device)
         cols = [eye[:, j:j + 1] * one for j in range(3)]
         p = torch.zeros(3, n, dtype=q.dtype, device=q.device)
-        points = q.new_empty(n_points, 3, n) if n_points and frames is None else None
         for op in program:
             tag = op[0]
             if tag == 'const':
@@ -386,16 +387,10 @@ class ArmKinematics:
                 cols = [c * x + s * y, c * y - s * x, cols[2]]
             elif tag == 'slide':
                 p = p + qt[op[1]] * _combine(cols, op[2])
-            else:
-                # Rows a:b of the (S, 3, N) buffer: p + sum_j C[s, j] * cols[j], one addmm.
+            elif frames is not None:
                 _, a, b, centers, _ = op
-                if frames is not None:
-                    frames.append((a, b, centers, Frames(p, cols[0], cols[1], cols[2])))
-                    continue
-                frame = torch.stack(cols).view(3, 3 * n)
-                torch.addmm(p.reshape(1, 3 * n), centers.to(q.dtype), frame,
-                            out=points[a:b].view(b - a, 3 * n))
-        return p, cols, points
+                frames.append((a, b, centers, Frames(p, cols[0], cols[1], cols[2])))
+        return p, cols
 
     def forward_columns(self, q):
         """Forward kinematics of the arm to ``ee_link``, in the arm base frame (``base_link``).
@@ -403,7 +398,7 @@ class ArmKinematics:
         :param q: ``(N, n_joints)`` joint positions (rad, m for prismatic joints)
         :returns: :class:`Frames` with ``(3, N)`` tensors
         """
-        p, cols, _ = self._run(q, self._program)
+        p, cols = self._run(q, self._program)
         return Frames(p, cols[0], cols[1], cols[2])
 
     def forward_world(self, q, base=None):
@@ -414,7 +409,10 @@ class ArmKinematics:
             the arm base at the world origin (a fixed base)
         :returns: :class:`Frames` with ``(3, N)`` tensors
         """
-        f = self.forward_columns(q)
+        return self._in_world(self.forward_columns(q), base)
+
+    def _in_world(self, f, base):
+        """Arm-base frames to the world: eq. 7 with the planar base pose (None: unchanged)."""
         if base is None:
             return f
         rot, shift = self._planar(base)
@@ -453,9 +451,9 @@ class ArmKinematics:
             fixed arm base) at the world origin
         :returns: ``(N, S, 3)`` tensor, m
         """
-        n_arm = len(self.robot.collision_spheres)
-        _, _, arm = self._run(q, self._point_program, n_arm)             # (S_arm, 3, N)
-        return self._sphere_points(arm, base).permute(2, 0, 1)
+        links = []
+        self._run(q, self._point_program, links)
+        return self.centres_from_frames(SphereFrames(links, base, q.shape[0])).permute(2, 0, 1)
 
     def _sphere_points(self, arm, base):
         """Arm sphere centres ``(S_arm, 3, N)`` (arm base frame) to ``(S, 3, N)``.
@@ -464,8 +462,6 @@ class ArmKinematics:
         pose when one is given (else the base frame, the world for a fixed base).
         """
         n = arm.shape[-1]
-        if arm.shape[0] == 0:
-            arm = arm.new_zeros(0, 3, n)
         if self.robot.base is None:
             return arm
         arm = arm + self.arm_mount.to(arm.dtype)[None, :, None]
@@ -479,26 +475,6 @@ class ArmKinematics:
         y = s * local[:, 0] + c * local[:, 1] + base[:, 1]
         return torch.stack([x, y, local[:, 2]], dim=1)
 
-    def forward_world_with_points(self, q, base=None):
-        """End-effector frames and collision-sphere centres in one pass over the chain.
-
-        What :meth:`forward_world` and :meth:`points` return, for the price of one chain
-        pass (the MPPI levels call this when a cost term needs the spheres).
-
-        :param q: ``(N, n_joints)`` joint positions, rad
-        :param base: ``(N, 3)`` base poses ``x, y, yaw`` or None
-        :returns: ``(frames, centres)``: :class:`Frames` with ``(3, N)`` tensors, and
-            ``(S, 3, N)`` sphere centres (arm, then base spheres), world, m
-        """
-        n_arm = len(self.robot.collision_spheres)
-        p, cols, arm = self._run(q, self._full_program, n_arm)
-        centres = self._sphere_points(arm, base)
-        if base is None:
-            return Frames(p, cols[0], cols[1], cols[2]), centres
-        rot, shift = self._planar(base)
-        local = p + self.arm_mount[:, None]
-        return Frames(shift(rot(local)), rot(cols[0]), rot(cols[1]), rot(cols[2])), centres
-
     def forward_world_with_frames(self, q, base=None):
         """End-effector frames in the world and the sphere-carrying link frames, one pass.
 
@@ -508,13 +484,9 @@ class ArmKinematics:
             :class:`SphereFrames` (arm base frame, with ``base``)
         """
         links = []
-        p, cols, _ = self._run(q, self._full_program, len(self.robot.collision_spheres), links)
-        spheres = SphereFrames(links, base)
-        if base is None:
-            return Frames(p, cols[0], cols[1], cols[2]), spheres
-        rot, shift = self._planar(base)
-        local = p + self.arm_mount[:, None]
-        return Frames(shift(rot(local)), rot(cols[0]), rot(cols[1]), rot(cols[2])), spheres
+        p, cols = self._run(q, self._full_program, links)
+        return (self._in_world(Frames(p, cols[0], cols[1], cols[2]), base),
+                SphereFrames(links, base, q.shape[0]))
 
     def centres_from_frames(self, spheres):
         """Dense sphere centres from :meth:`forward_world_with_frames`'s link frames.
@@ -522,12 +494,9 @@ class ArmKinematics:
         :param spheres: :class:`SphereFrames`
         :returns: ``(S, 3, N)`` centres (arm, then base spheres), world, m
         """
-        n_arm = len(self.robot.collision_spheres)
-        if not spheres.links:
-            n = 0 if spheres.base is None else spheres.base.shape[0]
-            return self._sphere_points(self.arm_mount.new_zeros(0, 3, n), spheres.base)
-        n = spheres.links[0][3].p.shape[1]
-        arm = spheres.links[0][3].p.new_empty(n_arm, 3, n)
+        n = spheres.n
+        like = spheres.links[0][3].p if spheres.links else self.arm_mount    # dtype, device
+        arm = like.new_empty(len(self.robot.collision_spheres), 3, n)
         for a, b, centers, f in spheres.links:
             frame = torch.stack([f.x, f.y, f.z]).view(3, 3 * n)
             torch.addmm(f.p.reshape(1, 3 * n), centers.to(f.p.dtype), frame,

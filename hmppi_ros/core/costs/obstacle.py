@@ -25,6 +25,7 @@ Config sections: :class:`~hmppi_ros.core.config.ObstacleCostConfig`,
 :class:`~hmppi_ros.core.config.SelfCollisionCostConfig`.
 """
 
+import functools
 import logging
 
 import torch
@@ -85,27 +86,17 @@ def _frames_intrusion(geometry, parts, frames, mount, base, base_part):
     return total
 
 
-_COMPILED = []
-_COMPILED_POINTS = []
+@functools.cache
+def _compiled(kernel):
+    """``kernel`` through ``torch.compile``, made once per process and kernel.
 
-
-def _compiled_intrusion():
-    """:func:`_intrusion` through ``torch.compile`` (the linearised controller term)."""
-    if not _COMPILED_POINTS:
-        _COMPILED_POINTS.append(torch.compile(_intrusion, dynamic=False))
-    return _COMPILED_POINTS[0]
-
-
-def _compiled_frames_intrusion():
-    """:func:`_frames_intrusion` through ``torch.compile``, made once per process.
-
-    Inductor fuses the sphere placement, the box and sphere distances, the intrusion and the
-    sum into one loop over the states (``docs/obstacles.md`` has the timings). Compiled again
-    per world layout (numbers of boxes and spheres) and per problem size.
+    For :func:`_frames_intrusion` Inductor fuses the sphere placement, the box and sphere
+    distances, the intrusion and the sum into one loop over the states (``docs/obstacles.md``
+    has the timings); for :func:`_intrusion` (the linearised controller term) the distances,
+    the intrusion and the sum. Compiled again per world layout (numbers of boxes and spheres)
+    and per problem size.
     """
-    if not _COMPILED:
-        _COMPILED.append(torch.compile(_frames_intrusion, dynamic=False))
-    return _COMPILED[0]
+    return torch.compile(kernel, dynamic=False)
 
 
 #: seeded configurations and extra clearance of the fixed-base sphere culling, m
@@ -126,8 +117,9 @@ class _SphereTerm(CostTerm):
 
     The MPPI level computes the centres once per rollout for every term that sets
     ``needs_spheres``, in the same chain pass as the end-effector frames
-    (:meth:`~hmppi_ros.core.robot.ArmKinematics.forward_world_with_points`), and hands them
-    over as :attr:`~.base.Rollout.spheres`; a rollout without them (tests, tools) gets them
+    (:meth:`~hmppi_ros.core.robot.ArmKinematics.forward_world_with_frames`), and hands them
+    over as :attr:`~.base.Rollout.spheres` (or, for the fused kernel, their link frames as
+    :attr:`~.base.Rollout.sphere_frames`); a rollout without them (tests, tools) gets them
     from the term's own kinematics.
     """
 
@@ -202,18 +194,14 @@ class ObstacleCost(_SphereTerm):
         self._kernel = None
         self._points_kernel = _intrusion
         if self.compile and self.linearize:
-            self._points_kernel = _compiled_intrusion()
+            self._points_kernel = _compiled(_intrusion)
         elif self.compile:
-            self._kernel = _compiled_frames_intrusion()
+            self._kernel = _compiled(_frames_intrusion)
         self.relinearize = float(getattr(cfg, 'relinearize', 0.02))
         self._q_lin = None                                     # numpy (n,) of the model
         if self.linearize:
             self._kin64 = ArmKinematics(self.robot, dtype=torch.float64,
                                         arm_mount=ctx.arm_mount)
-            mount = torch.as_tensor(ctx.arm_mount, dtype=ctx.dtype, device=ctx.device)
-            self._mount = mount[None, :, None]
-            base = self.kin._base_centers                     # (S_base, 3), base frame
-            self._base_local = base[:, :, None]
         self.set_world(ctx.world)
 
     def set_world(self, world):
@@ -322,14 +310,8 @@ class ObstacleCost(_SphereTerm):
         dq = q.T - self._q_lin_t                               # (n, N)
         c = torch.addmm(self._c0, self._jac, dq).view(-1, 3, n)            # (S_arm, 3, N)
         if self.mobile:
-            local = torch.cat([c + self._mount, self._base_local.expand(-1, -1, n)], 0)
-            base = rollout.base
-            yaw = base[..., 2].reshape(-1)
-            cos, sin = torch.cos(yaw), torch.sin(yaw)
-            x, y = local[:, 0], local[:, 1]
-            xw = (cos * x).addcmul_(sin, y, value=-1.0).add_(base[..., 0].reshape(-1))
-            yw = (sin * x).addcmul_(cos, y).add_(base[..., 1].reshape(-1))
-            c = torch.stack([xw, yw, local[:, 2]], 1)[self._rows]
+            base = state_rows(rollout.base)
+            c = self.kin._sphere_points(c, base)[self._rows]   # mount, base spheres, pose
         return c[:, 0], c[:, 1], c[:, 2]
 
     def columns(self, rollout):
