@@ -15,6 +15,15 @@ step (``hmppi_sim`` ``track_reference``).
 (the simulator's true hand pose, 100 Hz) so the hold is timed finely; without ``ee_pose`` the
 planner's own forward kinematics of the joint state is used at the planning rate.
 
+State intake (docs/performance.md P1): ``joint_states``, ``odom`` and ``ee_pose`` are not read
+with callbacks but taken on the planner's own tick (:mod:`~hmppi_ros.ros.intake`: readers on a
+node no executor spins): each cycle takes the newest ``joint_states`` and ``odom`` (depth 1)
+and every ``ee_pose`` held since the last cycle (depth :data:`EE_POSE_DEPTH`, oldest first, so
+the reached hold is still timed on each 100 Hz hand pose), and the 1 Hz diagnostics take them
+too (so "waiting for joint_states" stays true when ``/clock`` stops). Each taken message goes
+through the same checks a callback made. One 1 kHz stream delivered to Python cost ~10 % of a
+core; taken on the tick it costs almost nothing.
+
 Bad input never stops the planner: a goal with non-finite values, a zero quaternion or a
 foreign frame is rejected with a log line (a non-unit quaternion is normalised, with a note);
 a goal outside the workspace (:func:`~hmppi_ros.validation.reach_check`) is accepted but
@@ -56,6 +65,7 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -69,11 +79,16 @@ from ..core.description import load_robot
 from ..core import force as wipe_force
 from ..core.rotations import matrix_to_quat, quat_to_matrix
 from ..core.task import task_from_text, TaskFileError
+from .intake import Intake
 from .ros_params import declare_config, default_sim_time
 
 HOLD_S = 0.25
 WORLD_FRAMES = msgs.WORLD_FRAMES
 EE_POSE_STALE_S = 0.5
+# ee_pose samples the intake holds between two takes (100 Hz for 0.2 s: two late 10 Hz cycles).
+EE_POSE_DEPTH = 20
+QOS_EE_POSE = QoSProfile(depth=EE_POSE_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
 # No plan from a joint state older than this (sim s): its reference would be stale on arrival.
 STATE_STALE_S = 0.5
 # A rejected goal keeps the diagnostics at WARN for this long (wall s), so a monitor sees it.
@@ -219,11 +234,12 @@ class PlannerNode(bn.OrderedInputs, Node):
                                                  bn.QOS_RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', bn.QOS_RELIABLE)
         self.viz = viz.PlannerViz(self, viz_on, viz_samples)
-        self.create_subscription(JointState, 'joint_states', self.on_joint_states,
-                                 bn.QOS_SENSOR)
-        if self.mobile:
-            self.create_subscription(Odometry, 'odom', self.on_odom, bn.QOS_SENSOR)
-        self.create_subscription(PoseStamped, 'ee_pose', self.on_ee_pose, bn.QOS_SENSOR)
+        # The state streams are taken on the tick (_take_inputs), not dispatched per message.
+        self.intake = Intake(self)
+        self.in_js = self.intake.reader(JointState, 'joint_states', bn.QOS_SENSOR)
+        self.in_odom = (self.intake.reader(Odometry, 'odom', bn.QOS_SENSOR) if self.mobile
+                        else None)
+        self.in_pose = self.intake.reader(PoseStamped, 'ee_pose', QOS_EE_POSE)
         # Reliable: a goal is sent once and must not be lost (RViz's tool publishes reliable).
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, bn.QOS_RELIABLE)
         # Force tasks: a second planner with the wipe cost list, a follower session.
@@ -245,6 +261,28 @@ class PlannerNode(bn.OrderedInputs, Node):
 
     # ----------------------------------------------------------------------------------------
     # Inputs.
+
+    def _take_inputs(self):
+        """Take the newest ``joint_states`` and ``odom`` and every held ``ee_pose`` (in order)."""
+        msg = self.in_js.take()
+        if msg is not None:
+            self.on_joint_states(msg)
+        if self.in_odom is not None:
+            msg = self.in_odom.take()
+            if msg is not None:
+                self.on_odom(msg)
+        for msg in self.in_pose.take_all():
+            self.on_ee_pose(msg)
+
+    def _drop_inputs(self):
+        """Discard what the intake holds (samples from before a clock jump back)."""
+        for reader in (self.in_js, self.in_odom, self.in_pose):
+            if reader is not None:
+                reader.take_all()
+
+    def close(self):
+        """Destroy the intake node (called by :func:`~hmppi_ros.ros.base_node.run`)."""
+        self.intake.close()
 
     def on_joint_states(self, msg):
         """Keep the newest joint state (converted only when a cycle uses it)."""
@@ -383,6 +421,7 @@ class PlannerNode(bn.OrderedInputs, Node):
         for gate in self.gates.values():
             gate.reset()
         self.planner.reset()
+        self._drop_inputs()
         self.js = None
         self.odom = None
         self.ee_time = None
@@ -394,6 +433,7 @@ class PlannerNode(bn.OrderedInputs, Node):
 
     def plan(self):
         """One planning cycle on the newest state."""
+        self._take_inputs()
         if self.js is None or (self.mobile and self.odom is None):
             self.skipped += 1
             return
@@ -414,11 +454,14 @@ class PlannerNode(bn.OrderedInputs, Node):
             if self.state_stale:
                 self.get_logger().info('joint_states fresh again: planning')
             self.state_stale = False
-            planner = self._wipe_cycle(now) if self.wipe is not None else self.planner
+            # The plan's time: the reference starts at the state's stamp. /clock comes at
+            # clock_rate (100 Hz), so the node clock may trail the 1 kHz state by a few ms.
+            t_plan = max(now, state.time)
+            planner = self._wipe_cycle(t_plan) if self.wipe is not None else self.planner
             planner.set_state(state)
             plan = planner.optimize()
             if planner is not self.planner and self.mobile:
-                plan.reference = self.wipe.base_reference(plan.reference, state.base, now)
+                plan.reference = self.wipe.base_reference(plan.reference, state.base, t_plan)
         except (ValueError, RuntimeError) as exc:
             self.skipped += 1
             self.get_logger().error(f'planning cycle skipped: {exc}', throttle_duration_sec=1.0)
@@ -532,6 +575,7 @@ class PlannerNode(bn.OrderedInputs, Node):
 
     def publish_diagnostics(self):
         """1 Hz: achieved rate, compute ms (median, max), goal errors, goal_reached."""
+        self._take_inputs()
         now = bn.sim_seconds(self)
         wall_now = time.monotonic()
         self.clock.update(now, wall_now)
