@@ -21,6 +21,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from ..core.config import ConfigError
 
@@ -516,8 +517,12 @@ def spin_forever(node, executor):
     :param node: the node (its ``context`` decides when to stop)
     :param executor: an executor holding the node
     """
+    # Callbacks run inside one C++ call per SPIN_TIMEOUT_S (a future that never completes)
+    # rather than one Python round trip per event: ~20 % less CPU per 500 Hz control tick
+    # (docs/performance.md, B1); a signal is seen within SPIN_TIMEOUT_S.
+    forever = Future()
     while ok(node.context):
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        executor.spin_until_future_complete(forever, timeout_sec=SPIN_TIMEOUT_S)
 
 
 def make_executor():

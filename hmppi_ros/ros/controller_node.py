@@ -1,17 +1,26 @@
 """``hmppi_controller``: Energy-MPPI tracking plus computed torque, the fast level (200 Hz).
 
-Every cycle (a timer on sim time) takes the newest ``joint_states`` (+ ``odom``) and the
+A cycle runs on the ``joint_states`` that falls due: the first state whose stamp is at least
+one control period (``1 / rate`` of sim time, less a tenth of a period of slack) after the last
+stepped one, so at 500 Hz on the 1 kHz simulator every second state, at 200 Hz every fifth
+(issue 14, docs/performance.md C1). The cycle takes that state (+ the newest ``odom``) and the
 newest ``reference_trajectory``, runs one :class:`~hmppi_ros.core.energy.EnergyController`
 step, turns its command into torques with eq. 1 + gravity
 (:class:`~hmppi_ros.core.computed_torque.ComputedTorque` on the simulator's PyBullet model) and
-publishes them on ``effort_controller/commands`` (and the base twist on ``cmd_vel``).
+publishes them on ``effort_controller/commands`` (and the base twist on ``cmd_vel``). Stepping
+on the state instead of on a sim-time timer puts the cycle on the same sim-time grid as the
+lock-step runner, starts the state->torque latency at the state's arrival rather than at a
+timer phase up to a physics step later, never steps twice on one state, and needs no 1 kHz
+``/clock``: the cycle's time is the state's stamp. A starved controller (depth 1: the newest
+state replaces an unread one) steps on the next state it gets and then returns to the grid.
 
 The PD law and gains come from :func:`make_computed_torque`, stable for a zero-order hold of
 one control period (DESIGN §6: STORM's torque-space gains diverge at 200 Hz on the wrist). When the
 reference is older than ``reference_timeout`` the controller holds: it tracks a one-knot
 reference at the last reference's end (or at the current pose if none came yet) and stops the
-base. When ``joint_states`` is older than ``state_timeout`` it stops publishing, and the
-simulator holds the arm itself after its ``command_timeout``. Both states show in
+base. When ``joint_states`` is older than ``state_timeout`` (against the node's sim clock: a
+state delivered late, or none for that long, shown by the 1 Hz diagnostics) it stops
+publishing, and the simulator holds the arm itself after its ``command_timeout``. Both states show in
 ``/diagnostics`` (level WARN with the reason; ERROR when ``/clock`` has stopped).
 
 Messages older than the last accepted one (header stamp) are ignored: ``joint_states``,
@@ -67,6 +76,7 @@ from ..core.types import Reference
 from .ros_params import declare_config, default_sim_time
 
 LIVE = ('reference_timeout', 'state_timeout', 'world_file')
+DUE_SLACK = 0.1   # a state is due this fraction of a period early (stamp rounding, jitter)
 GOAL_NONE = 'none'
 GOAL_HOLD = 'the hand pose at start (no goal from the planner yet)'
 GOAL_PLANNER = 'hmppi_planner/goal'
@@ -120,6 +130,9 @@ class ControllerNode(bn.OrderedInputs, Node):
 
         self.js = None
         self.js_wall = 0.0
+        self.grid = validation.StepGrid(self.period, DUE_SLACK)  # which states to step on
+        self.states_in = 0       # joint_states accepted in this diagnostics window
+        self.states_t0 = time.monotonic()
         self.odom = None
         self.ref = None          # the newest reference from the planner
         self.ref_stamp = None    # its header stamp, sim s
@@ -175,7 +188,6 @@ class ControllerNode(bn.OrderedInputs, Node):
         self.create_subscription(String, 'wipe_task', self.on_task, viz.QOS_LATCHED)
         self.create_subscription(WrenchStamped, 'ft_sensor', self.on_ft, bn.QOS_SENSOR)
         self.create_subscription(PoseStamped, 'ee_pose', self.on_ee_pose, bn.QOS_SENSOR)
-        self.create_timer(self.period, self.control)  # node clock: sim time
         self.create_timer(1.0, self.publish_diagnostics, clock=bn.steady_clock())
         self.win = bn.Window()
         self.win_latency = bn.Window()
@@ -193,11 +205,14 @@ class ControllerNode(bn.OrderedInputs, Node):
     # Inputs.
 
     def on_joint_states(self, msg):
-        """Keep the newest joint state and when it arrived (for the latency figure)."""
+        """Keep the newest joint state; run a control cycle on it when it is due."""
         if not self._in_order('joint_states', msg):
             return
         self.js = msg
         self.js_wall = time.perf_counter()
+        self.states_in += 1
+        if self.grid.due(msgs.to_sec(msg.header.stamp)):
+            self.control()
 
     def on_odom(self, msg):
         """Keep the newest base odometry."""
@@ -358,6 +373,7 @@ class ControllerNode(bn.OrderedInputs, Node):
             gate.reset()
         self.ctrl.reset()
         self.js = None
+        self.grid.reset()
         self.odom = None
         self.ref = None
         self.ref_stamp = None
@@ -392,7 +408,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         if self.js is None or (self.mobile and self.odom is None):
             return
         t0 = time.perf_counter()
-        now = bn.sim_seconds(self)
+        clock = bn.sim_seconds(self)
         try:
             state = msgs.robot_state(self.js, self.odom if self.mobile else None, self.joints)
             parts = (state.q, state.qd) + ((state.base, state.base_vel) if self.mobile else ())
@@ -402,7 +418,9 @@ class ControllerNode(bn.OrderedInputs, Node):
             self.bad_states += 1
             self.get_logger().error(f'control cycle skipped: {exc}', throttle_duration_sec=1.0)
             return
-        age = now - state.time
+        # The cycle's time is the state's stamp (the lock-step grid); the clock only dates it.
+        now = state.time
+        age = clock - now
         self.state_age = age
         # Only an old state stops the commands: one newer than our clock (a starved process
         # reads /clock late) is the freshest there is.
@@ -452,17 +470,35 @@ class ControllerNode(bn.OrderedInputs, Node):
     # ----------------------------------------------------------------------------------------
     # Diagnostics.
 
+    def _check_state_age(self, now):
+        """Mark the state stale when none came for ``state_timeout`` (cycles run on states).
+
+        :param now: the node's sim clock, s
+        """
+        if self.js is None or self.state_stale:
+            return
+        age = now - msgs.to_sec(self.js.header.stamp)
+        if age > self.cfg.state_timeout:
+            self.state_age = age
+            self.state_stale = True
+            self.get_logger().warn(f'no joint_states for {1e3 * age:.0f} ms (state_timeout '
+                                   f'{1e3 * self.cfg.state_timeout:.0f} ms): not commanding; '
+                                   'the simulator holds the arm')
+
     def publish_diagnostics(self):
         """1 Hz: achieved rate, compute ms, state->torque latency, hold status."""
         now = bn.sim_seconds(self)
         wall_now = time.monotonic()
         self.clock.update(now, wall_now)
+        self._check_state_age(now)
         wall_rate, sim_rate = self.win.rate(now)
         ref_age = -1.0 if self.ref_stamp is None else now - self.ref_stamp
         values = {
             'rate_hz': sim_rate if sim_rate is not None else wall_rate,
             'rate_wall_hz': wall_rate,
             'target_rate_hz': self.cfg.rate,
+            'state_rate_hz': self.states_in / max(wall_now - self.states_t0, 1e-9),
+            'window_s': wall_now - self.states_t0,
             'holding': bool(self.holding),
             'hold_events': self.hold_events,
             'reference_age_s': ref_age,
@@ -521,6 +557,7 @@ class ControllerNode(bn.OrderedInputs, Node):
         for w in (self.win, self.win_latency, self.win_age):
             w.reset(now)
         self.stale_skips = 0
+        self.states_in, self.states_t0 = 0, wall_now
 
 
 def main(args=None):

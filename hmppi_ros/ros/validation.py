@@ -123,6 +123,43 @@ class StampGate:
         self.last = None
 
 
+class StepGrid:
+    """Decide which incoming states a fixed-rate loop steps on (the controller, issue 14).
+
+    The loop runs on the states themselves instead of a timer: a state is due when its stamp
+    reaches the next grid time less ``slack`` (stamp rounding and jitter), and stepping on it
+    advances the grid by one period. A state that comes a whole period or more after the grid
+    time (a gap: dropped states, a starved reader) restarts the grid at its own stamp, so the
+    loop never steps twice on one state nor tries to catch up. At 500 Hz on 1 kHz states it
+    steps on every second one; at 200 Hz on every fifth; at 1 kHz on each.
+
+    :param period: loop period, s of the states' clock
+    :param slack: fraction of a period a state may come early and still be due
+    """
+
+    def __init__(self, period, slack=0.1):
+        if not period > 0 or not 0 <= slack < 1:
+            raise ValueError(f'StepGrid: period must be > 0 and slack in [0, 1) (got {period}, '
+                             f'{slack})')
+        self.period = float(period)
+        self.slack = float(slack) * self.period
+        self.next = None
+
+    def due(self, stamp):
+        """Return True when the state stamped ``stamp`` (s) is to be stepped on."""
+        if self.next is not None and stamp < self.next - self.slack:
+            return False
+        if self.next is None or stamp >= self.next + self.period:
+            self.next = stamp + self.period
+        else:
+            self.next += self.period
+        return True
+
+    def reset(self):
+        """Forget the grid (a clock that jumped back): the next state is due."""
+        self.next = None
+
+
 def clock_problem(sec, nanosec):
     """Return why a ``/clock`` message cannot be a ROS time, or None when it can.
 

@@ -490,7 +490,10 @@ def cmd_domain(args):
 
 
 def cmd_bench(argv):
-    """Delegate to hmppi_ros.tools.bench.main(argv)."""
+    """Delegate to hmppi_ros.tools.bench.main(argv) (``--stack``: tools.stackbench)."""
+    if '--stack' in argv:
+        from . import stackbench
+        return stackbench.main(argv) or 0
     try:
         from . import bench
     except ImportError as exc:
