@@ -9,6 +9,8 @@ hmppi_sim:
     joint_damping: 0.0        # PyBullet joint damping
     link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
     ee_pose_rate: 100.0       # Hz
+    clock_rate: 100.0         # Hz, /clock every physics_rate / clock_rate steps
+                              # (joint_states stays at physics_rate)
     command_timeout: 0.05     # s, hold the arm when commands stop; at least 1.5 measured
                               # command intervals (single_level at 10 Hz: 0.15 s)
     track_reference: false    # true with hmppi_planner mode single_level_1khz (the sim tracks)

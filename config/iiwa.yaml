@@ -10,6 +10,8 @@ hmppi_sim:
     joint_damping: 0.0        # PyBullet joint damping
     link_damping: 0.0         # PyBullet linear/angular damping
     ee_pose_rate: 100.0       # Hz
+    clock_rate: 100.0         # Hz, /clock every physics_rate / clock_rate steps
+                              # (joint_states stays at physics_rate)
     command_timeout: 0.05     # s, hold the arm when commands stop
     max_push_force: 200.0     # N
     max_push_duration: 5.0    # s

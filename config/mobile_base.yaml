@@ -10,6 +10,8 @@ hmppi_sim:
     joint_damping: 0.0        # PyBullet joint damping of the arm joints
     link_damping: 0.0         # PyBullet linear/angular damping (default 0.04 slows motion ~7 %/s)
     ee_pose_rate: 100.0       # Hz
+    clock_rate: 100.0         # Hz, /clock every physics_rate / clock_rate steps
+                              # (joint_states stays at physics_rate)
     command_timeout: 0.05     # s
     push:                     # link: empty = the robot's end effector
       force: [0.0, 0.0, -30.0]  # N

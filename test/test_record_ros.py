@@ -76,7 +76,8 @@ def test_record_ten_seconds_of_the_stack(start_stack, tmp_path):
     span = clock[-1] - clock[0]
     print(f'sim time recorded: {span:.2f} s')
     assert 0.4 * RECORD_S <= span <= 1.5 * RECORD_S, span
-    rates = {'/clock': 1000.0, '/joint_states': 1000.0, '/ee_pose': 100.0,
+    # /clock at the sim's clock_rate (100 Hz), joint_states every physics step.
+    rates = {'/clock': 100.0, '/joint_states': 1000.0, '/ee_pose': 100.0,
              '/reference_trajectory': 10.0, '/hmppi_planner/optimal_trajectory': 10.0,
              '/effort_controller/commands': 200.0, '/hmppi_controller/desired_state': 200.0}
     for topic, hz in rates.items():

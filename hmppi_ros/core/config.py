@@ -458,6 +458,9 @@ class SimConfig:
                                   'second on a loaded machine; node only)', lo=0.05, hi=1.0)
     sched_fifo: bool = param(True, 'try SCHED_FIFO real-time priority for the sim process')
     ee_pose_rate: float = param(100.0, 'ee_pose and odom publish rate', 'Hz', lo=1.0, hi=1000.0)
+    clock_rate: float = param(100.0, '/clock publish rate: every round(physics_rate / '
+                              'clock_rate) physics steps (at most every step; joint_states '
+                              'stays at physics_rate)', 'Hz', lo=1.0, hi=10000.0)
     command_timeout: float = param(0.05, 'hold the arm when no valid torque for this long (at '
                                    'least 1.5 times the measured command interval: a 10 Hz '
                                    'single-level planner gets 0.15 s)', 's', lo=0.001, hi=10.0)

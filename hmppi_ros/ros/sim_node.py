@@ -1,10 +1,17 @@
 """``hmppi_sim``: the PyBullet world as a ROS node, stepped at 1 kHz in real time.
 
-The node owns the clock: it publishes ``/clock`` after every physics step, and the planner and
-controller run on that sim time. Stepping is paced to the wall clock with a fixed ``dt``; after
-a late wake-up it catches up with a short burst of steps (never a longer ``dt``, which would
-change the physics), and past :data:`MAX_LAG_S` it drops the backlog so sim time slips behind
-instead of bursting for ever (the real-time factor in ``/diagnostics`` shows it).
+The node owns the clock: it publishes ``/clock`` every ``round(physics_rate / clock_rate)``
+physics steps (``clock_rate`` default 100 Hz; every step when it is at least ``physics_rate``),
+and the planner and controller run on that sim time. ``joint_states`` still goes out every
+step, stamped with the step's time, so a node's clock may trail the newest state by up to one
+clock period: stamps, not the node clock, time the state. At 1 kHz every ``use_sim_time``
+node paid rclpy's ``/clock`` callback 1000 times a second (~10 % of a core, docs/performance.md
+S1); a 10 Hz planner timer needs far fewer ticks.
+
+Stepping is paced to the wall clock with a fixed ``dt``; after a late wake-up it catches up with
+a short burst of steps (never a longer ``dt``, which would change the physics), and past
+:data:`MAX_LAG_S` it drops the backlog so sim time slips behind instead of bursting for ever
+(the real-time factor in ``/diagnostics`` shows it).
 
 Commands follow the ros2_control effort convention: the latest torque vector is held (zero-order
 hold) every step until a newer one arrives; after ``command_timeout`` of sim time without one the
@@ -109,6 +116,15 @@ def hold_torque(world, damping, brake_rate=HOLD_BRAKE_RATE):
             - world.stable_damping(damping, q) * qd)
 
 
+def clock_every(physics_rate, clock_rate):
+    """Return how many physics steps apart ``/clock`` goes out: ``round(physics / clock)``, >= 1.
+
+    :param physics_rate: Hz
+    :param clock_rate: Hz (above ``physics_rate``: every step)
+    """
+    return max(1, int(round(float(physics_rate) / float(clock_rate))))
+
+
 class SimNode(Node):
     """PyBullet world, real-time stepping, state publishers, command subscribers, services."""
 
@@ -123,6 +139,7 @@ class SimNode(Node):
         self.joints = list(self.robot.joints)
         self.dt = 1.0 / self.cfg.physics_rate
         self.pose_every = max(1, int(round(self.cfg.physics_rate / self.cfg.ee_pose_rate)))
+        self.clock_every = clock_every(self.cfg.physics_rate, self.cfg.clock_rate)
         # /clock stays monotonic across ~/reset: the world restarts at 0, the clock does not,
         # so sim-time timers and stamps in the other nodes never see time jump back.
         self.t_offset = 0.0
@@ -206,7 +223,8 @@ class SimNode(Node):
         self.get_logger().info(
             f'{self.cfg.robot} world ({self.robot.description}) at {self.cfg.physics_rate:g} Hz, '
             f'{"real time" if self.cfg.real_time else "as fast as possible"}, '
-            f'ee_pose every {self.pose_every} steps; world_file '
+            f'ee_pose every {self.pose_every} steps, /clock every {self.clock_every} '
+            f'({self.cfg.physics_rate / self.clock_every:g} Hz); world_file '
             f'{bn.world_label(self.cfg.world_file)!r}: {self.obstacle_count()} obstacle(s)')
         self.get_logger().info('holding the arm (gravity compensation, damping, braking) '
                                'until the first torque command')
@@ -317,11 +335,15 @@ class SimNode(Node):
             self.get_logger().info(f'torque commands resumed after {now - self.hold_start:.3f} '
                                    's of holding')
 
-    def publish_state(self):
-        """Publish /clock and joint_states (every step), ee_pose and odom (every N steps)."""
+    def publish_state(self, clock=False):
+        """Publish joint_states (every step), /clock, ee_pose and odom (every N steps).
+
+        :param clock: publish ``/clock`` even off its step (start-up and ``~/reset``)
+        """
         stamp = msgs.to_stamp(self.sim_time())
-        self.msg_clock.clock = stamp
-        self.pub_clock.publish(self.msg_clock)
+        if clock or self.steps % self.clock_every == 0:
+            self.msg_clock.clock = stamp
+            self.pub_clock.publish(self.msg_clock)
         st = self.state
         msgs.joint_state(stamp, st.q, st.qd, self.world.applied_torque, self.joints,
                          msg=self.msg_js)
@@ -513,7 +535,7 @@ class SimNode(Node):
             self.tracker.set_reference(None)
             self.ref_end = None
         self.state = self.world.state()
-        self.publish_state()
+        self.publish_state(clock=True)
         response.success = True
         response.message = f'reset to the initial state at t = {self.sim_time():.3f} s'
         self.get_logger().info(response.message)
