@@ -111,10 +111,25 @@ class Integrator:
         :param qdd: ``(n, K, H)`` joint accelerations, rad/s^2, joint-major
         :returns: ``(q, qd)``, each ``(n, K, H)`` contiguous
         """
+        x = self.arm_state(q0, qd0, qdd)
+        n = qdd.shape[0]
+        return x[:n], x[n:]
+
+    def arm_state(self, q0, qd0, qdd):
+        """:meth:`arm` into one joint-major state buffer ``[q; qd]``.
+
+        :param q0: ``(n,)`` joint positions, rad
+        :param qd0: ``(n,)`` joint velocities, rad/s
+        :param qdd: ``(n, K, H)`` joint accelerations, rad/s^2, joint-major
+        :returns: ``(2n, K, H)`` contiguous: positions in rows ``:n``, velocities in ``n:``
+        """
+        n = qdd.shape[0]
+        x = qdd.new_empty((2 * n,) + tuple(qdd.shape[1:]))
+        q, qd = x[:n], x[n:]
         qd0 = qd0.view(-1, 1, 1)
-        qd = torch.matmul(qdd, self.vel_t).add_(qd0)
-        q = torch.matmul(qdd, self.pos_t).add_(q0.view(-1, 1, 1) + qd0 * self.t)
-        return q, qd
+        torch.matmul(qdd, self.vel_t, out=qd).add_(qd0)
+        torch.matmul(qdd, self.pos_t, out=q).add_(q0.view(-1, 1, 1) + qd0 * self.t)
+        return x
 
     def base(self, base0, twist):
         """Roll out the holonomic base pose under base-frame twists (eq. 6).
@@ -169,37 +184,59 @@ class Integrator:
         """
         n = a.shape[0] - self.n_base
         qdd = a[:n]
-        q, qd = self.arm(q0, qd0, qdd)
+        x = self.arm_state(q0, qd0, qdd)
+        q, qd = x[:n], x[n:]
         out = Rollout(q=q.permute(1, 2, 0), qd=qd.permute(1, 2, 0), qdd=qdd.permute(1, 2, 0),
-                      dt=self.dt, q_jm=q, qd_jm=qd)
+                      dt=self.dt, q_jm=q, qd_jm=qd, x_jm=x)
         if self.mobile:
             out.base = self.base(base0, a[n:]).permute(1, 2, 0)
             out.base_vel = a[n:].permute(1, 2, 0)
         return out
 
-    def rollout_sample_major(self, q0, qd0, actions, base0=None):
+    def rollout_sample_major(self, q0, qd0, actions, base0=None, joint_major_state=False):
         """:meth:`rollout` with prefix sums on ``(K, H, A)`` contiguous actions (short horizons).
 
         ``qd_h = qd_0 + sum_{j <= h} dt_j qdd_j`` and ``q_h = q_0 + sum_{j <= h} dt_j qd_j``
         (eq. 4-5, semi-implicit Euler); the base as in :meth:`base` (eq. 6). Every output is
-        ``(K, H, .)`` contiguous.
+        ``(K, H, .)`` contiguous, unless ``joint_major_state``: then the joint positions and
+        velocities are written straight into one joint-major ``[q; qd]`` buffer ``(2n, K, H)``
+        (``q``, ``qd`` are ``(K, H, n)`` views of it, as from :meth:`rollout_joint_major`), the
+        layout whose reductions over the joints the cost terms do fastest; the same sums in
+        the same order, so the values are the same.
 
         :param q0: ``(n,)`` joint positions, rad
         :param qd0: ``(n,)`` joint velocities, rad/s
         :param actions: ``(K, H, A)`` contiguous actions
         :param base0: ``(3,)`` base pose (mobile only)
+        :param joint_major_state: write ``q`` and ``qd`` joint-major (see above)
         :returns: :class:`~hmppi_ros.core.costs.Rollout`
         """
         n = actions.shape[-1] - self.n_base
         step = self._step
         qdd = actions[..., :n]
-        if self._uniform:
+        if joint_major_state:
+            k, h = actions.shape[:2]
+            x = actions.new_empty((2 * n, k, h))
+            q_jm, qd_jm = x[:n], x[n:]
+            a = qdd.permute(2, 0, 1)                          # (n, K, H) view
+            q0v, qd0v = q0.view(-1, 1, 1), qd0.view(-1, 1, 1)
+            if self._uniform:
+                torch.add(qd0v, torch.cumsum(a, 2), alpha=step, out=qd_jm)
+                torch.add(q0v, torch.cumsum(qd_jm, 2), alpha=step, out=q_jm)
+            else:
+                dt = self.dt
+                torch.add(torch.cumsum(a * dt, 2), qd0v, out=qd_jm)
+                torch.add(torch.cumsum(qd_jm * dt, 2), q0v, out=q_jm)
+            out = Rollout(q=q_jm.permute(1, 2, 0), qd=qd_jm.permute(1, 2, 0), qdd=qdd,
+                          dt=self.dt, q_jm=q_jm, qd_jm=qd_jm, x_jm=x)
+        elif self._uniform:
             qd = torch.add(qd0, torch.cumsum(qdd, 1), alpha=step)
             q = torch.add(q0, torch.cumsum(qd, 1), alpha=step)
+            out = Rollout(q=q, qd=qd, qdd=qdd, dt=self.dt)
         else:
             qd = torch.cumsum(qdd * step, 1).add_(qd0)
             q = torch.cumsum(qd * step, 1).add_(q0)
-        out = Rollout(q=q, qd=qd, qdd=qdd, dt=self.dt)
+            out = Rollout(q=q, qd=qd, qdd=qdd, dt=self.dt)
         if self.mobile:
             twist = actions[..., n:]
             if self._uniform:

@@ -75,6 +75,11 @@ class EnergyController(MPPI):
         self._qd_max = np.asarray(robot.qd_max, dtype=np.float64)
         self._base_acc = np.asarray(getattr(cfg, 'base_max_acceleration', [np.inf] * 3), float)
         self._yaw_index = n + 2            # yaw of the base in the reference knots
+        # The measured state goes to a tensor through numpy's cast (the same rounding as
+        # torch's) and a zero-copy wrap: ~1.5 us against ~4.5 us for torch.as_tensor.
+        self._np_dtype = np.float32 if self.dtype == torch.float32 else np.float64
+        self._host = self.device.type == 'cpu'
+        self._horizon_s = self.H * float(cfg.dt)
         self.reset()
 
     # ----------------------------------------------------------------------------------------
@@ -138,7 +143,7 @@ class EnergyController(MPPI):
         """Time since the previous step; the nominal period on the first call."""
         if self._last_time is None:
             return self.period
-        return min(max(t - self._last_time, 0.0), self.H * float(self.cfg.dt))
+        return min(max(t - self._last_time, 0.0), self._horizon_s)
 
     def _measured_yaw(self, yaw):
         """Continue the measured yaw on one 2*pi branch across steps.
@@ -203,26 +208,31 @@ class EnergyController(MPPI):
             self.shift(elapsed)
 
         # One host-to-tensor conversion for the whole measured state.
-        x0 = torch.as_tensor(x, **self._opts)
+        if self._host:
+            x0 = torch.from_numpy(x.astype(self._np_dtype))
+        else:
+            x0 = torch.as_tensor(x, **self._opts)
         q0, qd0 = x0[:n], x0[n:2 * n]
         base0 = x0[2 * n:] if self.mobile else None
         # Gaussian samples (K, H, A) around the (H, A) mean; sample 0 is the mean itself.
-        self._noise.normal_(generator=self._gen)
-        self._noise[0].zero_()
-        actions = self.clamp_(torch.addcmul(self.mean, self._noise, self.noise_std,
+        noise = self._noise.normal_(generator=self._gen)
+        noise[0].zero_()
+        actions = self.clamp_(torch.addcmul(self.mean, noise, self.noise_std,
                                             out=self.actions))
         costs, _ = self.evaluate(actions, q0, qd0, base0)
         up = self.update(actions, costs)
-        u0 = self.mean[0].cpu().numpy().astype(np.float64)
+        u0 = self.mean[0].numpy() if self._host else self.mean[0].cpu().numpy()
+        u0 = u0.astype(np.float64)
 
-        qdd = u0[:n].copy()
+        qdd = u0[:n]
         q_des, qd_des = self._desired(q_meas, qd_meas, elapsed)
         self._qdd_prev = qdd
         self._last_time = float(state.time)
         base_twist = self._base_command(u0[n:], elapsed) if self.mobile else np.zeros(3)
-        info = {'cost': up.min_cost, 'ess': up.ess, **self.guard_info(up),
+        info = {'cost': up.min_cost, 'ess': up.ess, 'nonfinite_resets': self.nonfinite_resets,
+                'nonfinite_samples': up.nonfinite_samples,
                 'compute_ms': (time.perf_counter() - t_start) * 1e3}
-        return ControlCommand(qdd, q_des, qd_des, base_twist, info)
+        return ControlCommand(qdd.copy(), q_des, qd_des, base_twist, info)
 
     def _base_command(self, twist, elapsed):
         """Turn the MPPI mean's first base twist into the command: parked or rate limited.
@@ -261,6 +271,8 @@ class EnergyController(MPPI):
         if self._q_des is None:
             q_des, qd_des = q.copy(), qd.copy()
         else:
+            # np.minimum / np.maximum rather than np.clip: the same numbers at a third of the
+            # per-call overhead on 7-vectors.
             a = self._qdd_prev
             q_des = self._q_des + self._qd_des * elapsed + 0.5 * a * elapsed * elapsed
             qd_des = self._qd_des + a * elapsed
@@ -268,8 +280,8 @@ class EnergyController(MPPI):
             q_des = (1.0 - b) * q_des + b * q
             qd_des = (1.0 - b) * qd_des + b * qd
             gap = float(self.cfg.desired_max_error)
-            q_des = q + np.clip(q_des - q, -gap, gap)
-            qd_des = np.clip(qd_des, -self._qd_max, self._qd_max)
+            q_des = q + np.minimum(np.maximum(q_des - q, -gap), gap)
+            qd_des = np.minimum(np.maximum(qd_des, -self._qd_max), self._qd_max)
         self._q_des, self._qd_des = q_des, qd_des
         return q_des.copy(), qd_des.copy()
 

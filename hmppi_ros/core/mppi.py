@@ -378,7 +378,8 @@ class MPPI:
         :returns: ``(costs (K, H), rollout)``
         """
         if self._sample_major:
-            rollout = self.integrator.rollout_sample_major(q0, qd0, actions, base0)
+            rollout = self.integrator.rollout_sample_major(q0, qd0, actions, base0,
+                                                           joint_major_state=True)
         else:
             rollout = self.integrator.rollout_joint_major(q0, qd0, actions, base0)
         if self.needs_ee or self.needs_spheres or self.needs_sphere_frames:

@@ -40,6 +40,9 @@ class Rollout:
     :param sphere_frames: the link frames that carry them
         (:class:`~hmppi_ros.core.robot.SphereFrames`), when a term sets
         ``needs_sphere_frames`` (a fused kernel places the spheres itself), else None
+    :param x_jm: ``(2n, K, H)`` contiguous joint-major state ``[q; qd]`` whose row blocks are
+        ``q_jm`` and ``qd_jm``, when the integrator wrote both into one buffer (terms over
+        positions and velocities at once take one pass over it), else None
     """
 
     q: torch.Tensor
@@ -53,6 +56,7 @@ class Rollout:
     qd_jm: Optional[torch.Tensor] = None
     spheres: Optional[torch.Tensor] = None
     sphere_frames: Optional[object] = None
+    x_jm: Optional[torch.Tensor] = None
 
     @property
     def shape(self):

@@ -107,6 +107,13 @@ class EnergyCost(CostTerm):
         self._len = self.tensor(length)
         self._phi = self.tensor(phi)
         self._table = self.tensor(table)
+        # The same constants transposed for the hot path (:meth:`cost_flat`), which works on
+        # states as columns, (D, M): the segment search is then a reduction over rows.
+        self._proj_t = self._proj.T.contiguous()                                   # (2S, D)
+        self._bias_t = self._bias.T.contiguous()                                   # (2S, 1)
+        self._centre_t = self._centre[:, None].clone()                             # (D, 1)
+        self._len_t = self._len[:, None].clone()                                   # (S, 1)
+        self._table_t = self._table.T.contiguous()                                 # (F, S)
         o = 2 * dim
         self._cols = dict(e=slice(0, dim), u=slice(dim, o), inv=o, phi=o + 1, dphi=o + 2,
                           v=slice(o + 3, o + 3 + dim), dv=slice(o + 3 + dim, o + 3 + 2 * dim))
@@ -167,24 +174,48 @@ class EnergyCost(CostTerm):
     def cost_flat(self, x, xd):
         """Weighted energy of flat batches, the hot path.
 
-        :param x: ``(M, D)`` states
+        The same eq. 28-31 as :meth:`terms`, on the states as columns ``(D, M)`` (a free view of
+        a joint-major rollout, else one transposed copy): the nearest-segment search is a
+        minimum over the ``S`` rows of one ``(2S, M)`` ``addmm`` and every sum over the state
+        dimensions a reduction over rows, which on this CPU are several times cheaper than the
+        same reductions over a short last dimension.
+
+        :param x: ``(M, D)`` states (any strides)
         :param xd: ``(M, D)`` velocities (ignored when ``velocity_weight`` is 0)
         :returns: ``(M,)`` costs
         """
         if self.knots is None:
             raise RuntimeError('EnergyCost: set_reference() first')
         cols = self._cols
-        _, g, t, r = self._project(x)
-        tau = t[:, 0] * g[:, cols['inv']]                                            # eq. 30
+        s = self.n_segments
+        xt = x.T
+        if xt.is_contiguous():
+            delta = xt - self._centre_t                               # (D, M)
+        else:                                                         # one transposed copy
+            delta = torch.sub(xt, self._centre_t, out=x.new_empty(xt.shape))
+        p = torch.addmm(self._bias_t, self._proj_t, delta)           # (2S, M)
+        a = p[s:]                                                     # <x_s - x_i, u_i>
+        t = torch.clamp_min(a, 0.0)                                   # eq. 29, all segments
+        torch.minimum(t, self._len_t, out=t)
+        if s == 1:
+            seg = torch.zeros(x.shape[0], dtype=torch.long, device=x.device)
+            t_sel = t
+        else:
+            score = torch.addcmul(p[:s], t, torch.add(t, a, alpha=-2.0))
+            seg = score.min(0)[1]
+            t_sel = t.gather(0, seg[None])                            # (1, M)
+        g = self._table_t.index_select(1, seg)                        # (F, M)
+        r = torch.addcmul(delta.sub_(g[cols['e']]), t_sel, g[cols['u']], value=-1.0)
+        tau = t_sel * g[cols['inv']]                                  # eq. 30, (1, M)
         # w_p c_p with c_p = sqrt(d^2 + eps^2) - eps (eps = 0: the plain distance); the -w_p eps
         # is folded into the table's phi column, so eq. 31 and the constant come in one addcmul.
-        d2 = (r * r).sum(-1)
+        d2 = r.mul_(r).sum(0)
         c_p = d2.add_(self.eps * self.eps).sqrt_() if self.eps > 0 else d2.sqrt_()
-        cost = torch.addcmul(g[:, cols['phi']], tau, g[:, cols['dphi']])
+        cost = torch.addcmul(g[cols['phi']], tau[0], g[cols['dphi']])
         cost = cost.add_(c_p, alpha=self.w_path)
         if self.w_velocity > 0:
-            dv = xd - torch.addcmul(g[:, cols['v']], tau[:, None], g[:, cols['dv']])
-            cost = cost.add_((dv * dv).sum(-1), alpha=self.w_velocity)
+            dv = xd.T - torch.addcmul(g[cols['v']], tau, g[cols['dv']])
+            cost = cost.add_(dv.mul_(dv).sum(0), alpha=self.w_velocity)
         return cost
 
     def __call__(self, rollout):

@@ -15,7 +15,11 @@ from .base import CostTerm, register_cost
 class JointLimitCost(CostTerm):
     """Soft joint position and velocity limits, linear in the violation (STORM's bound cost).
 
-    The limits are shrunk by ``margin`` of each half-range; cost = w * sqrt(sum violation^2).
+    The limits are shrunk by ``margin`` of each half-range; cost = w * sqrt(sum violation^2),
+    where joint ``j``'s violation is ``relu(q_lo - q) + relu(q - q_hi) + relu(|qd| - qd_hi)``.
+    Evaluated as ``|x - clip(x, lo, hi)|`` on ``x = [q; qd]`` with ``lo = [q_lo; -qd_hi]``,
+    ``hi = [q_hi; qd_hi]`` (the same numbers, exactly), in one pass over the integrator's
+    joint-major state buffer when the rollout has one (``Rollout.x_jm``).
     """
 
     def __init__(self, cfg, ctx):
@@ -26,16 +30,29 @@ class JointLimitCost(CostTerm):
         self.q_lo = q_min + cfg.margin * half
         self.q_hi = q_max - cfg.margin * half
         self.qd_hi = self.tensor(self.robot.qd_max) * (1 - cfg.margin)
+        self.qd_lo = -self.qd_hi
+        # [q; qd] bounds of the joint-major state buffer, (2n, 1, 1)
+        self._lo_jm = torch.cat([self.q_lo, self.qd_lo]).view(-1, 1, 1)
+        self._hi_jm = torch.cat([self.q_hi, self.qd_hi]).view(-1, 1, 1)
 
     def __call__(self, rollout):
         """Return weighted per-step costs ``(K, H)``.
 
         :param rollout: :class:`~.base.Rollout`
         """
+        x = rollout.x_jm
+        if x is not None:                      # (2n, K, H): both halves in one pass
+            n = x.shape[0] // 2
+            d = torch.maximum(x, self._lo_jm)
+            torch.minimum(d, self._hi_jm, out=d)
+            torch.sub(x, d, out=d).abs_()
+            v = torch.add(d[:n], d[n:], out=d[:n])
+            return v.mul_(v).sum(0).sqrt_().mul_(self.weight)
         q, qd = rollout.q, rollout.qd
-        v = (torch.relu(self.q_lo - q) + torch.relu(q - self.q_hi)
-             + torch.relu(qd.abs() - self.qd_hi))
-        return self.weight * (v * v).sum(-1).sqrt()
+        dq = torch.minimum(torch.maximum(q, self.q_lo), self.q_hi)
+        dqd = torch.minimum(torch.maximum(qd, self.qd_lo), self.qd_hi)
+        v = torch.sub(q, dq, out=dq).abs_().add_(torch.sub(qd, dqd, out=dqd).abs_())
+        return v.mul_(v).sum(-1).sqrt_().mul_(self.weight)
 
 
 @register_cost('velocity')
