@@ -104,6 +104,34 @@ def _combine(cols, terms):
     return out
 
 
+def _signed_combine(cols, terms):
+    """Sum ``coeff * sign * tensor`` over ``terms`` of ``(tensor, sign)`` columns.
+
+    A single +-1 term is the column itself with a new sign (no tensor operation).
+
+    :returns: ``(tensor, sign)``
+    """
+    if len(terms) == 1 and terms[0][1] in (1.0, -1.0):
+        col, sign = cols[terms[0][0]]
+        return col, sign * terms[0][1]
+    out = None
+    for k, c in terms:
+        col, sign = cols[k]
+        out = col * (c * sign) if out is None else torch.add(out, col, alpha=c * sign)
+    return out, 1.0
+
+
+def _materialize(col):
+    """Return a ``(tensor, sign)`` column as a tensor."""
+    t, sign = col
+    return t if sign > 0 else -t
+
+
+def _dense(col, n):
+    """Return a ``(tensor, sign)`` column as a contiguous ``(3, n)`` tensor."""
+    return _materialize(col).expand(3, n).contiguous()
+
+
 def _axis_frame(axis):
     """A rotation ``A`` (4x4) with ``A e_z = axis``, so ``R_axis(q) = A Rz(q) A^T``."""
     z = axis / np.linalg.norm(axis)
@@ -365,32 +393,52 @@ class ArmKinematics:
         return centres, np.ascontiguousarray(jac)
 
     def _run(self, q, program, frames=None):
-        """Run a compiled program; each run of spheres appends its frame to ``frames``."""
+        """Run a compiled program; each run of spheres appends its frame to ``frames``.
+
+        The rotation columns are carried as ``(tensor, sign)``: a signed permutation of the
+        columns (the twist between most joints) costs no tensor operation, and the columns stay
+        ``(3, 1)`` constants until the first joint moves them. A z-rotation is
+        ``x' = c x + s y``, ``y' = c y - s x`` in two ``mul`` + two ``addcmul`` kernels (the
+        signs folded into the ``addcmul``), a constant offset one ``add`` per non-zero entry,
+        and ``cos`` / ``sin`` run once on all joints.
+
+        :returns: ``(p (3, N), [x, y, z])``
+        """
         qt = q.T  # (n_joints, N) so each joint angle is a contiguous row
         n = q.shape[0]
-        one = torch.ones(1, n, dtype=q.dtype, device=q.device).expand(3, n)
         eye = torch.eye(3, dtype=q.dtype, device=q.device)
-        cols = [eye[:, j:j + 1] * one for j in range(3)]
-        p = torch.zeros(3, n, dtype=q.dtype, device=q.device)
+        cols = [(eye[:, j:j + 1], 1.0) for j in range(3)]
+        p = None                    # zero until a constant or a slide moves it
+        trig = None                 # (cos, sin) of every joint, (n_joints, N), at the first joint
         for op in program:
             tag = op[0]
             if tag == 'const':
                 _, col_terms, pos_terms = op
-                if pos_terms:
-                    p = p + _combine(cols, pos_terms)
-                cols = [_combine(cols, t) for t in col_terms]
+                for k, c in pos_terms:
+                    col, sign = cols[k]
+                    p = col * (c * sign) if p is None else torch.add(p, col, alpha=c * sign)
+                cols = [_signed_combine(cols, t) for t in col_terms]
             elif tag == 'rotz':
                 _, j, sign = op
-                c = torch.cos(qt[j])
-                s = torch.sin(qt[j]) if sign > 0 else -torch.sin(qt[j])
-                x, y = cols[0], cols[1]
-                cols = [c * x + s * y, c * y - s * x, cols[2]]
+                if trig is None:
+                    trig = (torch.cos(qt), torch.sin(qt))
+                c, s = trig[0][j], trig[1][j]
+                (x, sx), (y, sy) = cols[0], cols[1]
+                # x' = c x + s y and y' = c y - s x with x = sx X, y = sy Y, s -> sign * s:
+                # x' = sx (c X + r s Y), y' = sy (c Y - r s X), r = sign * sx * sy
+                r = sign * sx * sy
+                cols = [(torch.addcmul(x * c, s, y, value=r), sx),
+                        (torch.addcmul(y * c, s, x, value=-r), sy), cols[2]]
             elif tag == 'slide':
-                p = p + qt[op[1]] * _combine(cols, op[2])
+                d = _materialize(_signed_combine(cols, op[2]))
+                p = qt[op[1]] * d if p is None else torch.addcmul(p, qt[op[1]], d)
             elif frames is not None:
                 _, a, b, centers, _ = op
-                frames.append((a, b, centers, Frames(p, cols[0], cols[1], cols[2])))
-        return p, cols
+                frame = [_dense(c, n) for c in cols]
+                pos = q.new_zeros(3, n) if p is None else p.expand(3, n).contiguous()
+                frames.append((a, b, centers, Frames(pos, *frame)))
+        p = q.new_zeros(3, n) if p is None else p.expand(3, n)
+        return p, [_materialize(c).expand(3, n) for c in cols]
 
     def forward_columns(self, q):
         """Forward kinematics of the arm to ``ee_link``, in the arm base frame (``base_link``).
