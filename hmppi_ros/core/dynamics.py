@@ -123,12 +123,14 @@ class Integrator:
         :param qdd: ``(n, K, H)`` joint accelerations, rad/s^2, joint-major
         :returns: ``(2n, K, H)`` contiguous: positions in rows ``:n``, velocities in ``n:``
         """
-        n = qdd.shape[0]
-        x = qdd.new_empty((2 * n,) + tuple(qdd.shape[1:]))
-        q, qd = x[:n], x[n:]
+        n, k, h = qdd.shape
+        x = qdd.new_empty((2 * n, k, h))
+        rows = qdd.reshape(n * k, h)                  # one GEMM per quantity, into x's halves
+        torch.mm(rows, self.vel_t, out=x[n:].view(n * k, h))
+        torch.mm(rows, self.pos_t, out=x[:n].view(n * k, h))
         qd0 = qd0.view(-1, 1, 1)
-        torch.matmul(qdd, self.vel_t, out=qd).add_(qd0)
-        torch.matmul(qdd, self.pos_t, out=q).add_(q0.view(-1, 1, 1) + qd0 * self.t)
+        x[n:].add_(qd0)
+        x[:n].add_(q0.view(-1, 1, 1) + qd0 * self.t)
         return x
 
     def base(self, base0, twist):

@@ -65,7 +65,7 @@ class VelocityCost(CostTerm):
         :param rollout: :class:`~.base.Rollout`
         """
         qd = rollout.qd
-        return self.weight * (qd * qd).sum(-1)
+        return (qd * qd).sum(-1).mul_(self.weight)
 
 
 @register_cost('stop')
@@ -88,5 +88,5 @@ class StopCost(CostTerm):
 
         :param rollout: :class:`~.base.Rollout`
         """
-        v = torch.relu(rollout.qd.abs() - self.max_vel)
-        return self.weight * (v * v).sum(-1)
+        v = rollout.qd.abs().sub_(self.max_vel).relu_()
+        return v.mul_(v).sum(-1).mul_(self.weight)

@@ -5,6 +5,8 @@ Config sections: :class:`~hmppi_ros.core.config.PoseCostConfig`,
 :class:`~hmppi_ros.core.config.EquilibriumCostConfig`.
 """
 
+import torch
+
 from .base import CostTerm, register_cost
 
 
@@ -40,6 +42,9 @@ class PoseCost(CostTerm):
         self.p_g = self.tensor(position).reshape(3, 1)
         r = self.tensor(rotation)
         self.g_cols = [r[:, i:i + 1].contiguous() for i in range(3)]
+        # The goal as [p_g | R_g columns], (4, 3, 1), and the weights of the four norms.
+        self._goal4 = torch.stack([self.p_g] + self.g_cols)
+        self._w4 = self.tensor([self.w_pos, self.w_rot, self.w_rot, self.w_rot])
 
     def errors(self, ee):
         """Unweighted rotation and position errors of every frame.
@@ -60,8 +65,15 @@ class PoseCost(CostTerm):
 
         :param rollout: :class:`~.base.Rollout` with ``ee`` frames (``(3, K*H)``, sample-major)
         """
-        rot, pos = self.errors(rollout.ee)
-        return (self.w_rot * rot + self.w_pos * pos).view(rollout.shape)
+        ee = rollout.ee
+        n = ee.p.shape[-1]
+        # The four differences [p - p_g | c_i - g_i] into one (4, 3, N) buffer, then one square,
+        # one sum over xyz, one sqrt and the weighted sum of the four norms as one product.
+        d = ee.p.new_empty((4, 3, n))
+        for i, (c, g) in enumerate(zip((ee.p, ee.x, ee.y, ee.z), self._goal4)):
+            torch.sub(c, g, out=d[i])
+        norms = d.mul_(d).sum(1).sqrt_()                                   # (4, N)
+        return torch.matmul(self._w4, norms).view(rollout.shape)
 
 
 @register_cost('task_pose')
@@ -96,5 +108,5 @@ class EquilibriumCost(CostTerm):
 
         :param rollout: :class:`~.base.Rollout`
         """
-        d = (rollout.q - self.posture) * self.joint_weights
-        return self.weight * (d * d).sum(-1).sqrt()
+        d = (rollout.q - self.posture).mul_(self.joint_weights)
+        return d.mul_(d).sum(-1).sqrt_().mul_(self.weight)
