@@ -161,7 +161,6 @@ class EnergyController(MPPI):
             self._yaw += float(wrap_angle(yaw - self._yaw))
         return self._yaw
 
-    @torch.inference_mode()
     def step(self, state):
         """Run one MPPI iteration from the measured state.
 
@@ -176,7 +175,13 @@ class EnergyController(MPPI):
         :raises ValueError: a state of the wrong size or with non-finite values, or a mobile
             state without the base pose
         """
-        t_start = time.perf_counter()
+        if torch.is_inference_mode_enabled():      # the caller's mode: no context to enter
+            return self._step(state, time.perf_counter())
+        with torch.inference_mode():
+            return self._step(state, time.perf_counter())
+
+    def _step(self, state, t_start):
+        """:meth:`step` under inference mode; ``t_start`` is its ``perf_counter`` start."""
         n = self.n_joints
         q_meas = np.asarray(state.q, dtype=np.float64)
         qd_meas = np.asarray(state.qd, dtype=np.float64)

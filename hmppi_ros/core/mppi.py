@@ -111,7 +111,8 @@ class TimeShift:
 
     ``hold`` (the planner's): each new step takes the old action in force at its midpoint plus
     ``elapsed``; past the horizon the last action repeats (STORM's ``base_action: repeat``).
-    Exact on a non-uniform grid too, unlike STORM's index roll.
+    Exact on a non-uniform grid too, unlike STORM's index roll. The index per distinct
+    ``elapsed`` is cached.
 
     ``interpolate`` (the controller's, uniform grid ``dt``): new step ``h`` is the old sequence
     linearly interpolated at index ``h + elapsed / dt`` (clamped to the last step), applied as
@@ -155,11 +156,16 @@ class TimeShift:
             return None
         h = self.horizon
         if self.mode == 'hold':
+            # Cached by the exact elapsed time (the planner's ticks repeat one period).
+            if elapsed in self._cache:
+                return self._cache[elapsed]
             idx = np.searchsorted(self.knot_times[1:], self._mid + elapsed, side='right')
             idx = np.minimum(idx, h - 1)
-            if np.array_equal(idx, np.arange(h)):
-                return None
-            return torch.as_tensor(idx, device=self._opts['device'])
+            op = None if np.array_equal(idx, np.arange(h)) else torch.as_tensor(
+                idx, device=self._opts['device'])
+            if len(self._cache) < self.CACHE:
+                self._cache[elapsed] = op
+            return op
         key = round(elapsed / self.dt, 4)
         m = self._cache.get(key)
         if m is None:

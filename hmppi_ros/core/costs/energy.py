@@ -113,7 +113,12 @@ class EnergyCost(CostTerm):
         self._bias_t = self._bias.T.contiguous()                                   # (2S, 1)
         self._centre_t = self._centre[:, None].clone()                             # (D, 1)
         self._len_t = self._len[:, None].clone()                                   # (S, 1)
-        self._table_t = self._table.T.contiguous()                                 # (F, S)
+        # Rows [e | u | v | dv | 1/||d|| | phi - eps | dphi]: one split gives every part.
+        self._table_t = self.tensor(np.concatenate([
+            e, u, v[:-1], v[1:] - v[:-1], inv[:, None],
+            self.w_progress * phi[:-1, None] - self.w_path * self.eps,
+            self.w_progress * (phi[1:] - phi[:-1])[:, None]], axis=1).T.copy())   # (F, S)
+        self._split = (dim, dim, dim, dim, 3)
         o = 2 * dim
         self._cols = dict(e=slice(0, dim), u=slice(dim, o), inv=o, phi=o + 1, dphi=o + 2,
                           v=slice(o + 3, o + 3 + dim), dv=slice(o + 3 + dim, o + 3 + 2 * dim))
@@ -174,48 +179,58 @@ class EnergyCost(CostTerm):
     def cost_flat(self, x, xd):
         """Weighted energy of flat batches, the hot path.
 
-        The same eq. 28-31 as :meth:`terms`, on the states as columns ``(D, M)`` (a free view of
-        a joint-major rollout, else one transposed copy): the nearest-segment search is a
-        minimum over the ``S`` rows of one ``(2S, M)`` ``addmm`` and every sum over the state
-        dimensions a reduction over rows, which on this CPU are several times cheaper than the
-        same reductions over a short last dimension.
-
         :param x: ``(M, D)`` states (any strides)
         :param xd: ``(M, D)`` velocities (ignored when ``velocity_weight`` is 0)
         :returns: ``(M,)`` costs
         """
+        return self.cost_columns(x.T, None if xd is None else xd.T)
+
+    def cost_columns(self, xt, xdt):
+        """:meth:`cost_flat` on states as columns ``(D, M)``.
+
+        The same eq. 28-31 as :meth:`terms`, laid out so that the nearest-segment search is a
+        minimum over the ``S`` rows of one ``(2S, M)`` ``addmm`` and every sum over the state
+        dimensions a reduction over rows (several times cheaper on this CPU than the same
+        reductions over a short last dimension); the residual and the velocity residual share
+        one buffer and one reduction. A joint-major rollout gives the columns as a free view,
+        anything else costs one transposed copy.
+
+        :param xt: ``(D, M)`` states (any strides)
+        :param xdt: ``(D, M)`` velocities (ignored when ``velocity_weight`` is 0)
+        :returns: ``(M,)`` costs
+        """
         if self.knots is None:
             raise RuntimeError('EnergyCost: set_reference() first')
-        cols = self._cols
         s = self.n_segments
-        xt = x.T
-        if xt.is_contiguous():
-            delta = xt - self._centre_t                               # (D, M)
-        else:                                                         # one transposed copy
-            delta = torch.sub(xt, self._centre_t, out=x.new_empty(xt.shape))
+        dim, m = xt.shape
+        res = xt.new_empty((2, dim, m))                # residual, velocity residual
+        delta = torch.sub(xt, self._centre_t, out=res[0])             # (D, M)
         p = torch.addmm(self._bias_t, self._proj_t, delta)           # (2S, M)
         a = p[s:]                                                     # <x_s - x_i, u_i>
         t = torch.clamp_min(a, 0.0)                                   # eq. 29, all segments
         torch.minimum(t, self._len_t, out=t)
         if s == 1:
-            seg = torch.zeros(x.shape[0], dtype=torch.long, device=x.device)
+            seg = torch.zeros(m, dtype=torch.long, device=xt.device)
             t_sel = t
         else:
             score = torch.addcmul(p[:s], t, torch.add(t, a, alpha=-2.0))
             seg = score.min(0)[1]
-            t_sel = t.gather(0, seg[None])                            # (1, M)
-        g = self._table_t.index_select(1, seg)                        # (F, M)
-        r = torch.addcmul(delta.sub_(g[cols['e']]), t_sel, g[cols['u']], value=-1.0)
-        tau = t_sel * g[cols['inv']]                                  # eq. 30, (1, M)
-        # w_p c_p with c_p = sqrt(d^2 + eps^2) - eps (eps = 0: the plain distance); the -w_p eps
-        # is folded into the table's phi column, so eq. 31 and the constant come in one addcmul.
-        d2 = r.mul_(r).sum(0)
-        c_p = d2.add_(self.eps * self.eps).sqrt_() if self.eps > 0 else d2.sqrt_()
-        cost = torch.addcmul(g[cols['phi']], tau[0], g[cols['dphi']])
-        cost = cost.add_(c_p, alpha=self.w_path)
+            t_sel = t.gather(0, seg.view(1, m))                      # (1, M)
+        e, u, v, dv, rest = self._table_t.index_select(1, seg).split_with_sizes(self._split)
+        inv, phi, dphi = rest.unbind(0)
+        r = delta.sub_(e).addcmul_(t_sel, u, value=-1.0)             # residual on seg
+        tau = t_sel * inv                                             # eq. 30, (1, M)
         if self.w_velocity > 0:
-            dv = xd.T - torch.addcmul(g[cols['v']], tau, g[cols['dv']])
-            cost = cost.add_(dv.mul_(dv).sum(0), alpha=self.w_velocity)
+            torch.sub(xdt, torch.addcmul(v, tau, dv), out=res[1])
+            d2, dv2 = res.mul_(res).sum(1).unbind(0)
+        else:
+            d2, dv2 = r.mul_(r).sum(0), None
+        # w_p c_p with c_p = sqrt(d^2 + eps^2) - eps (eps = 0: the plain distance); the -w_p eps
+        # is folded into the table's phi row, so eq. 31 and the constant come in one addcmul.
+        c_p = d2.add_(self.eps * self.eps).sqrt_() if self.eps > 0 else d2.sqrt_()
+        cost = torch.addcmul(phi, tau[0], dphi).add_(c_p, alpha=self.w_path)
+        if dv2 is not None:
+            cost.add_(dv2, alpha=self.w_velocity)
         return cost
 
     def __call__(self, rollout):
@@ -226,6 +241,9 @@ class EnergyCost(CostTerm):
         """
         q, qd = rollout.q, rollout.qd
         k, h = q.shape[:2]
+        if not self.mobile and rollout.q_jm is not None:     # joint-major: columns for free
+            xdt = rollout.qd_jm.view(self.dim, k * h) if self.w_velocity > 0 else None
+            return self.cost_columns(rollout.q_jm.view(self.dim, k * h), xdt).view(k, h)
         if self.mobile:
             x = state_rows(q, rollout.base)
             xd = state_rows(qd, rollout.base_vel) if self.w_velocity > 0 else None
