@@ -678,14 +678,25 @@ def bad_inputs(probe, goal_ok=None, unreachable=None, out=None):
         if time.monotonic() - last[0] > 0.2:
             pub_js.publish(old)
             last[0] = time.monotonic()
+    # The planner takes the newest state on its 10 Hz tick (docs/performance.md P1): the sim's
+    # next state usually replaces the old one before it is taken, so the planner logs it only
+    # when it was the newest at a tick. Either way no plan may start from the zeros.
+    refs = []
+    sub_ref = node.create_subscription(JointTrajectory, 'reference_trajectory', refs.append,
+                                       bn.QOS_RELIABLE)
     probe.wait(lambda: resend_old() or (
         log_events(stack, 'controller', 'ignored joint_states', t0)
-        and log_events(stack, 'planner', 'ignored joint_states', t0)), 15.0)
+        and (log_events(stack, 'planner', 'ignored joint_states', t0) or len(refs) >= 20)),
+        15.0)
+    node.destroy_subscription(sub_ref)
     lc = log_events(stack, 'controller', 'ignored joint_states', t0)
     lp = log_events(stack, 'planner', 'ignored joint_states', t0)
+    from_zeros = sum(1 for r in refs
+                     if r.points and max(abs(v) for v in r.points[0].positions[:n]) < 0.05)
     row('joint_states stamped 1 s in the past (zeros)',
-        f'controller: "{lc[0][1] if lc else None}"; planner: "{lp[0][1] if lp else None}"',
-        bool(lc) and bool(lp))
+        f'controller: "{lc[0][1] if lc else None}"; planner: "{lp[0][1] if lp else None}", '
+        f'{len(refs)} references, {from_zeros} from the zeros',
+        bool(lc) and (bool(lp) or len(refs) >= 20) and from_zeros == 0)
 
     # ---- pushes (Trigger refuses with the reason) and parameter sets
     pc_sim = AsyncParameterClient(node, '/hmppi_sim')
