@@ -125,12 +125,12 @@ class Integrator:
         """
         n, k, h = qdd.shape
         x = qdd.new_empty((2 * n, k, h))
-        rows = qdd.reshape(n * k, h)                  # one GEMM per quantity, into x's halves
-        torch.mm(rows, self.vel_t, out=x[n:].view(n * k, h))
-        torch.mm(rows, self.pos_t, out=x[:n].view(n * k, h))
+        # One batched GEMM per quantity straight into x's halves, the initial state as the
+        # GEMM's bias (no extra pass over the output).
         qd0 = qd0.view(-1, 1, 1)
-        x[n:].add_(qd0)
-        x[:n].add_(q0.view(-1, 1, 1) + qd0 * self.t)
+        torch.baddbmm(qd0.expand(n, k, h), qdd, self.vel_t.expand(n, h, h), out=x[n:])
+        torch.baddbmm((q0.view(-1, 1, 1) + qd0 * self.t).expand(n, k, h), qdd,
+                      self.pos_t.expand(n, h, h), out=x[:n])
         return x
 
     def base(self, base0, twist):
