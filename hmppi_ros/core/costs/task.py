@@ -67,12 +67,14 @@ class PoseCost(CostTerm):
         """
         ee = rollout.ee
         n = ee.p.shape[-1]
-        # The four differences [p - p_g | c_i - g_i] into one (4, 3, N) buffer, then one square,
-        # one sum over xyz, one sqrt and the weighted sum of the four norms as one product.
-        d = ee.p.new_empty((4, 3, n))
+        # The four differences [p - p_g | c_i - g_i] into one (xyz, 4, N) buffer, the squared
+        # norms as one multiply and two fused multiply-adds over its contiguous xyz planes, one
+        # sqrt and the weighted sum of the four norms as one product.
+        d = ee.p.new_empty((3, 4, n))
         for i, (c, g) in enumerate(zip((ee.p, ee.x, ee.y, ee.z), self._goal4)):
-            torch.sub(c, g, out=d[i])
-        norms = d.mul_(d).sum(1).sqrt_()                                   # (4, N)
+            torch.sub(c, g, out=d[:, i])
+        sq = d[0] * d[0]
+        norms = sq.addcmul_(d[1], d[1]).addcmul_(d[2], d[2]).sqrt_()       # (4, N)
         return torch.matmul(self._w4, norms).view(rollout.shape)
 
 
