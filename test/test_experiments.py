@@ -325,3 +325,34 @@ def test_shipped_example_goal_files_parse():
     for f in files:
         goals = load_goals(f)
         assert goals and all(len(g.position) == 3 for g in goals)
+
+
+def test_lockstep_latency_delays_the_torque_and_refuses_bad_values():
+    """--latency: the torque from the state of step k is applied from step k + d."""
+    import pytest as _pytest
+
+    from hmppi_ros.experiments.cli import latency_arg
+    from hmppi_ros.experiments.lockstep import LockstepRunner
+    r = LockstepRunner('fixed', latency=(2.0, 15.0))
+    assert (r.command_delay, r.reference_delay) == (2, 15)
+    with _pytest.raises(ValueError, match='not shorter than the command period'):
+        LockstepRunner('fixed', latency=(5.0, 0.0))     # 200 Hz: 5 ms is the whole period
+    with _pytest.raises(ValueError, match='finite delays'):
+        LockstepRunner('fixed', latency=(-1.0, 0.0))
+    assert latency_arg('1,15') == (1.0, 15.0)
+    import argparse
+    with _pytest.raises(argparse.ArgumentTypeError, match='CMD_MS,REF_MS'):
+        latency_arg('1')
+
+
+def test_lockstep_command_delay_applies_the_same_torque_two_steps_later():
+    from hmppi_ros.experiments.goals import Goal
+    from hmppi_ros.experiments.lockstep import LockstepRunner
+    goal = Goal(name='g', position=(0.45, 0.1, 0.5), orientation=(1.0, 0.0, 0.0, 0.0))
+    ideal = LockstepRunner('fixed').run(goal, timeout=0.004, stop_on_reach=False)
+    late = LockstepRunner('fixed', latency=(2.0, 0.0)).run(goal, timeout=0.004,
+                                                           stop_on_reach=False)
+    tau_i, tau_l = ideal.series['tau'], late.series['tau']
+    assert np.abs(tau_i[0]).max() > 0.1            # gravity alone needs torque at step 0
+    assert np.all(tau_l[:2] == 0.0)                # nothing arrived yet: the start torque
+    assert np.array_equal(tau_l[2], tau_i[0])      # step 0's command, applied at step 2

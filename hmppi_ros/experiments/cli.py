@@ -13,6 +13,7 @@ Usage::
 """
 
 import argparse
+import math
 import shlex
 import sys
 
@@ -66,9 +67,26 @@ def build_parser(prog='hmppi experiment'):
                    'settled_max_error_m, the same from 1 s after the hold started')
     p.add_argument('--record', action='store_true', help='save each trial as DIR/recordings/'
                    'MODE_NN_GOAL.mcap (ROS 2 schemas; replay: hmppi view --replay FILE)')
+    p.add_argument('--latency', type=latency_arg, metavar='CMD_MS,REF_MS',
+                   help='lock-step only: model the delays of the ROS stack, a torque applied '
+                   'CMD_MS after the state it was computed from and a reference reaching the '
+                   'controller REF_MS after its state (default 0,0: ideal)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='config override, e.g. hmppi_planner.rate=20 (YAML value); repeatable')
     return p
+
+
+def latency_arg(text):
+    """Parse ``--latency CMD_MS,REF_MS`` into two floats >= 0 (argparse type)."""
+    parts = text.split(',')
+    try:
+        values = tuple(float(v) for v in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(f'expected CMD_MS,REF_MS, two delays >= 0 in ms '
+                                         f'(got {text!r})')
+    return values
 
 
 def main(argv=None):
@@ -98,6 +116,7 @@ def main(argv=None):
             seed=args.seed, modes=args.modes, ros=args.ros, timeout=args.timeout,
             snapshots=not args.no_snapshots, max_goals=args.max_goals, overrides=overrides,
             record=args.record, settle=args.settle, world=args.world, variants=variants,
+            latency=args.latency,
             command='hmppi experiment ' + ' '.join(shlex.quote(a) for a in argv))
     except (GoalFileError, ConfigError, ValueError) as exc:
         print(f'hmppi experiment: error: {exc}', file=sys.stderr)

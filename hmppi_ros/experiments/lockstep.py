@@ -277,13 +277,33 @@ class LockstepRunner(TrialRunner):
     :param overrides: ``{node_name: {param: value}}`` applied on top of the file
     :param seed: base seed; trial ``i`` seeds the planner with ``seed + i`` and the controller
         with ``seed + i + 10007``
+    :param latency: ``(command_ms, reference_ms)``, the delays the ROS stack adds (issue 15):
+        a torque computed from the state of step ``k`` is applied from step
+        ``k + round(command_ms / dt)`` (the controller's compute and the DDS hop; the previous
+        torque is held until then), and a reference planned from the state of step ``k``
+        reaches the controller (or the 1 kHz tracker) at ``k + round(reference_ms / dt)``
+        (the planner's compute and the hop; the very first one is delivered at once, as the
+        stack's controller holds the start pose until it has one). Default ``(0, 0)``: ideal,
+        every command applied on the state it was computed from.
     """
 
-    def __init__(self, config='fixed', mode='hierarchical', overrides=None, seed=0):
+    def __init__(self, config='fixed', mode='hierarchical', overrides=None, seed=0,
+                 latency=None):
         super().__init__(config, mode, overrides, seed)
         rate = self.sim_cfg.physics_rate
         self.plan_div = tick_divisor(rate, self.planner_cfg.rate, 'planner')
         self.ctrl_div = tick_divisor(rate, self.ctrl_cfg.rate, 'controller')
+        command_ms, reference_ms = (0.0, 0.0) if latency is None else latency
+        if not (math.isfinite(command_ms) and math.isfinite(reference_ms)
+                and command_ms >= 0 and reference_ms >= 0):
+            raise ValueError(f'latency must be two finite delays >= 0 ms (got {latency})')
+        self.command_delay = int(round(command_ms * 1e-3 / self.dt))
+        self.reference_delay = int(round(reference_ms * 1e-3 / self.dt))
+        # The command delay must not reach the next command: it would be overtaken.
+        every = self.ctrl_div if mode == 'hierarchical' else self.plan_div
+        if mode != 'single_level_1khz' and self.command_delay >= every:
+            raise ValueError(f'latency: a command delay of {command_ms:g} ms is not shorter '
+                             f'than the command period ({every * self.dt * 1e3:g} ms)')
 
     # ----------------------------------------------------------------------------------------
     def make_world(self):
@@ -396,14 +416,27 @@ class LockstepRunner(TrialRunner):
         tau = np.zeros(nj)
         twist = np.zeros(3)
         reference = None
+        pending_refs, pending_cmds = [], []   # (step due, reference) / (step due, tau, twist)
         ok_since = None
         stop_at = None
         n = 0
+
+        def deliver(ref):
+            if controller is not None:
+                controller.set_reference(ref)
+            elif tracker is not None:
+                tracker.set_reference(ref)
+            return ref
+
         for k in range(n_max):
             t = k * self.dt
             for s, p in zip(push_steps, pushes):
                 if s == k:
                     world.push(self.push_link(p), p.force, p.torque, p.duration)
+            while pending_refs and pending_refs[0][0] <= k:
+                reference = deliver(pending_refs.pop(0)[1])
+            while pending_cmds and pending_cmds[0][0] <= k:
+                _, tau, twist = pending_cmds.pop(0)
             state = world.state()
             new_action = False
             if k % self.plan_div == 0:
@@ -413,13 +446,13 @@ class LockstepRunner(TrialRunner):
                 planner_ms.append((time.perf_counter() - w0) * 1000.0)
                 planner_cpu.append((time.thread_time() - c0) * 1000.0)
                 ticks['planner'] += 1
-                reference = plan.reference
-                if controller is not None:
-                    controller.set_reference(reference)
-                elif tracker is not None:
-                    tracker.set_reference(reference)
-                    cmd = plan.command               # its base twist only
+                if self.reference_delay and reference is not None:
+                    pending_refs.append((k + self.reference_delay, plan.reference))
                 else:
+                    reference = deliver(plan.reference)
+                if tracker is not None:
+                    cmd = plan.command               # its base twist only
+                elif controller is None:
                     # held_command (core/tracking.py): valid when the torque is applied.
                     cmd = plan.command
                     new_action = True
@@ -439,10 +472,14 @@ class LockstepRunner(TrialRunner):
                 action_t.append(t)
             elif new_action:
                 w0 = time.perf_counter()
-                tau = law.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
+                tau_new = law.torque(state.q, state.qd, cmd.q_des, cmd.qd_des, cmd.qdd)
                 torque_ms.append((time.perf_counter() - w0) * 1000.0)
-                twist = (np.asarray(cmd.base_twist, dtype=float) if self.mobile
-                         else np.zeros(3))
+                twist_new = (np.asarray(cmd.base_twist, dtype=float) if self.mobile
+                             else np.zeros(3))
+                if self.command_delay:
+                    pending_cmds.append((k + self.command_delay, tau_new, twist_new))
+                else:
+                    tau, twist = tau_new, twist_new
                 action_t.append(t)
             if snap_div and snapshot_dir and k % snap_div == 0:
                 snapshots.append((t, self._snapshot(world, snapshot_dir, len(snapshots))))

@@ -294,7 +294,7 @@ def decimate(rec, every=5):
 def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, modes=None,
                    ros=False, timeout=None, snapshots=True, max_goals=None, overrides=None,
                    command=None, stream=None, runner_factory=None, record=False,
-                   settle=None, world=None, variants=None):
+                   settle=None, world=None, variants=None, latency=None):
     """Run an experiment and write its outputs.
 
     :param name: ``compare``, ``push``, ``mobile`` or ``obstacles``
@@ -321,6 +321,8 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
         ``obstacles``, optional for the others
     :param variants: controller ablation variants run for the hierarchical mode (default: the
         experiment's; ``obstacles``: both of :data:`VARIANTS`)
+    :param latency: lock-step only, ``(command_ms, reference_ms)``: the ROS stack's delays
+        modelled (:class:`~hmppi_ros.experiments.lockstep.LockstepRunner`); None: ideal
     :returns: the ``results.json`` content as a dict
     """
     if name not in EXPERIMENTS:
@@ -374,6 +376,9 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
     out = Path(out_dir or Path('results') / name)
     out.mkdir(parents=True, exist_ok=True)
 
+    if latency is not None and ros:
+        raise ValueError('--latency models the ROS stack in the lock-step runner; over --ros '
+                         'the delays are the real ones')
     if runner_factory is None:
         if ros:
             from .ros_runner import RosRunner
@@ -384,7 +389,7 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
             from .lockstep import LockstepRunner
 
             def runner_factory(cfg, mode, ovr, sd):
-                return LockstepRunner(cfg, mode, ovr, sd)
+                return LockstepRunner(cfg, mode, ovr, sd, latency=latency)
     arm_overrides = {label: variant_overrides(merged, variant, ctrl_cfg)
                      for label, (_, variant) in arms.items()}
     runners = {label: runner_factory(config, mode, arm_overrides[label], seed)
@@ -448,7 +453,9 @@ def run_experiment(name, config=None, goals_file=None, out_dir=None, seed=0, mod
             'variants': {label: v for label, (_, v) in arms.items() if v is not None},
             'timeout_s': timeout, 'ros': bool(ros), 'overrides': merged,
             'commit': rp.git_commit(), 'machine': rp.machine_info(),
-            'runner': 'ros' if ros else 'lockstep', 'rates_hz': _rates(runners)}
+            'runner': 'ros' if ros else 'lockstep', 'rates_hz': _rates(runners),
+            'latency_ms': None if ros else {'command': (latency or (0.0, 0.0))[0],
+                                            'reference': (latency or (0.0, 0.0))[1]}}
     if obstacle_world is not None:
         meta['world'] = {'source': world_path, 'description': obstacle_world.description,
                          'robot': obstacle_world.robot,
