@@ -246,3 +246,25 @@ def test_cost_context_needs_a_robot_description():
     assert c.mobile and c.arm_mount == tuple(load_robot('mobile').arm_mount)
     with pytest.raises(ValueError, match='robot='):
         CostContext(mobile=True, dtype=F64, dt=dt)
+
+
+def test_joint_limits_one_pass_over_the_state_buffer_matches_the_separate_tensors():
+    # The same term on a rollout with the integrator's [q; qd] buffer (x_jm) and without it,
+    # against the hand formula w * ||relu(lo - q) + relu(q - hi) + relu(|qd| - qd_hi)||.
+    from hmppi_ros.core.dynamics import Integrator
+    cfg = PlannerConfig()
+    (term,) = build_costs(['joint_limits'], cfg, ctx())
+    rng = np.random.default_rng(8)
+    acts = torch.tensor(rng.normal(0.0, 40.0, size=(5, 4, N)))
+    acts[:2] *= 0.01                   # two samples stay inside every limit
+    r = Integrator([0.1] * 4, dtype=F64).rollout(torch.tensor(FIXED.ready_q, dtype=F64),
+                                                 torch.zeros(N, dtype=F64), acts)
+    assert r.x_jm is not None
+    plain = rollout(k=5, h=4, q=r.q.contiguous(), qd=r.qd.contiguous())
+    q, qd = plain.q.numpy(), plain.qd.numpy()
+    lo, hi, vmax = (t.numpy() for t in (term.q_lo, term.q_hi, term.qd_hi))
+    v = (np.maximum(lo - q, 0) + np.maximum(q - hi, 0) + np.maximum(np.abs(qd) - vmax, 0))
+    expected = cfg.joint_limits.weight * np.sqrt((v * v).sum(-1))
+    assert expected.max() > 0 and (expected == 0).any(), 'some samples inside, some outside'
+    np.testing.assert_allclose(term(r).numpy(), expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(term(plain).numpy(), expected, rtol=1e-12, atol=1e-12)

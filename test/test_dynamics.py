@@ -165,3 +165,40 @@ def test_sample_major_rollout_matches_the_loop(dt):
     np.testing.assert_allclose(r.qd.numpy(), qd, atol=1e-12)
     np.testing.assert_allclose(r.base.numpy(), base, atol=1e-12)
     np.testing.assert_allclose(r.base_vel.numpy(), actions[..., 7:])
+
+
+@pytest.mark.parametrize('dt', [[0.02, 0.02], [0.1, 0.2, 0.3]])
+def test_sample_major_rollout_into_joint_major_state_matches_the_loop(dt):
+    # The controller's kernel writing q and qd straight into one [q; qd] joint-major buffer.
+    rng = np.random.default_rng(6)
+    dt = np.asarray(dt)
+    actions = rng.normal(size=(4, len(dt), 10))
+    q0, qd0 = rng.normal(size=7), rng.normal(size=7)
+    base0 = np.array([0.3, -0.1, 3.0])
+    integ = Integrator(dt, mobile=True, dtype=torch.float64)
+    r = integ.rollout_sample_major(torch.tensor(q0), torch.tensor(qd0), torch.tensor(actions),
+                                   torch.tensor(base0), joint_major_state=True)
+    q, qd, base = loop_rollout(q0, qd0, actions[..., :7], dt, base0, actions[..., 7:])
+    assert r.x_jm.shape == (14, 4, len(dt)) and r.x_jm.is_contiguous()
+    assert r.q_jm.data_ptr() == r.x_jm.data_ptr() and r.q.data_ptr() == r.q_jm.data_ptr()
+    torch.testing.assert_close(r.x_jm[7:], r.qd_jm)
+    np.testing.assert_allclose(r.q.numpy(), q, atol=1e-12)
+    np.testing.assert_allclose(r.qd.numpy(), qd, atol=1e-12)
+    np.testing.assert_allclose(r.base.numpy(), base, atol=1e-12)
+    # The same numbers as the sample-major layout, bit for bit.
+    s = integ.rollout_sample_major(torch.tensor(q0), torch.tensor(qd0), torch.tensor(actions),
+                                   torch.tensor(base0))
+    assert torch.equal(s.q, r.q) and torch.equal(s.qd, r.qd)
+
+
+def test_joint_major_rollout_state_buffer_holds_q_then_qd():
+    rng = np.random.default_rng(7)
+    dt = np.array([0.02, 0.02, 0.05, 0.1])
+    actions = rng.normal(size=(3, 4, 7))
+    q0, qd0 = rng.normal(size=7), rng.normal(size=7)
+    r = Integrator(dt, dtype=torch.float64).rollout(torch.tensor(q0), torch.tensor(qd0),
+                                                    torch.tensor(actions))
+    q, qd, _ = loop_rollout(q0, qd0, actions, dt)
+    assert r.x_jm.shape == (14, 3, 4)
+    np.testing.assert_allclose(r.x_jm[:7].permute(1, 2, 0).numpy(), q, atol=1e-12)
+    np.testing.assert_allclose(r.x_jm[7:].permute(1, 2, 0).numpy(), qd, atol=1e-12)

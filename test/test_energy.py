@@ -499,3 +499,30 @@ def test_controller_for_another_arm_uses_its_description():
     assert cmd.qdd.shape == (iiwa.n_joints,) and np.isfinite(cmd.qdd).all()
     with pytest.raises(ValueError, match='joint positions'):
         ctrl.step(RobotState(q[:-1], np.zeros(iiwa.n_joints - 1), time=0.005))
+
+
+def test_energy_same_cost_from_joint_major_and_sample_major_rollouts():
+    # The hot path reads a joint-major rollout's columns directly; a contiguous (K, H, n)
+    # rollout takes one transposed copy; both match the diagnostic terms() formula.
+    from hmppi_ros.core.dynamics import Integrator
+    rng = np.random.default_rng(9)
+    term = energy_term()
+    knots = READY + np.cumsum(rng.normal(0.0, 0.05, (12, N)), axis=0)
+    vel = rng.normal(0.0, 0.1, (12, N))
+    term.set_reference(knots, vel)
+    acts = torch.tensor(rng.normal(0.0, 4.0, size=(50, 2, N)))
+    integ = Integrator([0.02, 0.02], dtype=torch.float64)
+    q0 = torch.tensor(knots[3] + rng.normal(0.0, 0.02, N))
+    jm = integ.rollout_sample_major(q0, torch.zeros(N, dtype=torch.float64), acts,
+                                    joint_major_state=True)
+    sm = integ.rollout_sample_major(q0, torch.zeros(N, dtype=torch.float64), acts)
+    assert sm.q_jm is None and jm.q_jm is not None
+    x, xd = sm.q.reshape(-1, N), sm.qd.reshape(-1, N)
+    parts = term.terms(x, xd)
+    cfg = term.cfg
+    eps = cfg.path_smoothing
+    c_p = np.sqrt(parts['c_p'].numpy() ** 2 + eps ** 2) - eps
+    expected = cfg.weight * (cfg.path_weight * c_p + cfg.progress_weight * parts['c_q'].numpy()
+                             + cfg.velocity_weight * parts['c_v'].numpy())
+    np.testing.assert_allclose(term(jm).numpy().ravel(), expected, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(term(sm).numpy().ravel(), expected, rtol=1e-9, atol=1e-9)
