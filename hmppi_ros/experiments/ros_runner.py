@@ -188,15 +188,13 @@ class _Trial:
         self.references = 0
         self.diags = []
         self.clock_msgs = 0
+        self.js_reader = None   # joint_states, taken at each 100 Hz ee_pose (not 1 kHz calls)
 
     # ------------------------------------------------------------------ callbacks
     def on_clock(self, msg):
         from ..ros import msgs
         self.now = msgs.to_sec(msg.clock)
         self.clock_msgs += 1
-
-    def on_js(self, msg):
-        self.js = msg
 
     def on_odom(self, msg):
         self.odom = msg
@@ -219,6 +217,9 @@ class _Trial:
 
     def on_pose(self, msg):
         from ..ros import msgs
+        js = self.js_reader.take() if self.js_reader is not None else None
+        if js is not None:
+            self.js = js
         if self.js is None:
             return
         t = msgs.to_sec(msg.header.stamp)
@@ -246,12 +247,16 @@ class _Trial:
 
         from ..ros import base_node as bn
         from ..ros import msgs
+        from ..ros.intake import Intake
         from ..stack.launch import Observer
         obs = Observer(self.stack.domain_id, 'hmppi_experiment')
         node = obs.node
+        # The observer shares the machine with the stack it measures: a Python callback per
+        # 1 kHz joint_states would cost it ~10 % of a core; the newest one per pose suffices.
+        intake = Intake(node)
         try:
             node.create_subscription(Clock, '/clock', self.on_clock, bn.QOS_SENSOR)
-            node.create_subscription(JointState, 'joint_states', self.on_js, bn.QOS_SENSOR)
+            self.js_reader = intake.reader(JointState, 'joint_states', bn.QOS_SENSOR)
             node.create_subscription(PoseStamped, 'ee_pose', self.on_pose, bn.QOS_RELIABLE)
             if self.r.mobile:
                 node.create_subscription(Odometry, 'odom', self.on_odom, bn.QOS_SENSOR)
@@ -273,6 +278,8 @@ class _Trial:
                                    f'{self.stack.logs()}')
             return self._trial(obs, goal_pub, msgs)
         finally:
+            intake.close()
+            self.js_reader = None
             obs.close()
 
     def _trial(self, obs, goal_pub, msgs):

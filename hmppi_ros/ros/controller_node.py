@@ -20,8 +20,8 @@ reference is older than ``reference_timeout`` the controller holds: it tracks a 
 reference at the last reference's end (or at the current pose if none came yet) and stops the
 base. When ``joint_states`` is older than ``state_timeout`` (against the node's sim clock: a
 state delivered late, or none for that long, shown by the 1 Hz diagnostics) it stops
-publishing, and the simulator holds the arm itself after its ``command_timeout``. Both states show in
-``/diagnostics`` (level WARN with the reason; ERROR when ``/clock`` has stopped).
+publishing, and the simulator holds the arm itself after its ``command_timeout``. Both states
+show in ``/diagnostics`` (level WARN with the reason; ERROR when ``/clock`` has stopped).
 
 Messages older than the last accepted one (header stamp) are ignored: ``joint_states``,
 ``odom`` and ``reference_trajectory``. When the clock jumps back (a restarted simulator) the
