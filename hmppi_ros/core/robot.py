@@ -409,6 +409,7 @@ class ArmKinematics:
         eye = torch.eye(3, dtype=q.dtype, device=q.device)
         cols = [(eye[:, j:j + 1], 1.0) for j in range(3)]
         p = None                    # zero until a constant or a slide moves it
+        own = False                 # p is a (3, N) tensor of this call that nothing else holds
         trig = None                 # (cos, sin) of every joint, (n_joints, N), at the first joint
         for op in program:
             tag = op[0]
@@ -416,7 +417,13 @@ class ArmKinematics:
                 _, col_terms, pos_terms = op
                 for k, c in pos_terms:
                     col, sign = cols[k]
-                    p = col * (c * sign) if p is None else torch.add(p, col, alpha=c * sign)
+                    if p is None:
+                        p = col * (c * sign)
+                    elif own:
+                        p.add_(col, alpha=c * sign)
+                    else:
+                        p = torch.add(p, col, alpha=c * sign)
+                    own = p.shape[-1] == n and n > 1
                 cols = [_signed_combine(cols, t) for t in col_terms]
             elif tag == 'rotz':
                 _, j, sign = op
@@ -427,15 +434,17 @@ class ArmKinematics:
                 # x' = c x + s y and y' = c y - s x with x = sx X, y = sy Y, s -> sign * s:
                 # x' = sx (c X + r s Y), y' = sy (c Y - r s X), r = sign * sx * sy
                 r = sign * sx * sy
-                cols = [(torch.addcmul(x * c, s, y, value=r), sx),
-                        (torch.addcmul(y * c, s, x, value=-r), sy), cols[2]]
+                cols = [((x * c).addcmul_(s, y, value=r), sx),
+                        ((y * c).addcmul_(s, x, value=-r), sy), cols[2]]
             elif tag == 'slide':
                 d = _materialize(_signed_combine(cols, op[2]))
                 p = qt[op[1]] * d if p is None else torch.addcmul(p, qt[op[1]], d)
+                own = p.shape[-1] == n and n > 1
             elif frames is not None:
                 _, a, b, centers, _ = op
                 frame = [_dense(c, n) for c in cols]
                 pos = q.new_zeros(3, n) if p is None else p.expand(3, n).contiguous()
+                own = False                             # the frame holds p now
                 frames.append((a, b, centers, Frames(pos, *frame)))
         p = q.new_zeros(3, n) if p is None else p.expand(3, n)
         return p, [_materialize(c).expand(3, n) for c in cols]
