@@ -71,7 +71,8 @@ class Integrator:
     ``(A*K, 2) x (2, 2)`` buys nothing over two prefix sums, while the layout change would cost
     a copy of every sample. :meth:`rollout_sample_major` integrates the same equations with
     prefix sums on ``(K, H, A)`` contiguous actions (tested against the same step-by-step loop
-    as :meth:`rollout`); which one a caller uses is fixed at its construction.
+    as :meth:`rollout`), optionally writing the joint state joint-major (``joint_major_state``);
+    which one a caller uses is fixed at its construction.
 
     The action vector is the ``n`` joint accelerations, then, on a mobile base, the
     ``BaseDescription.dof = 3`` base twist ``vx, vy, w``: ``n`` is the action size minus the

@@ -27,7 +27,9 @@ and steps contiguous; see :class:`~hmppi_ros.core.dynamics.Integrator` for why);
 controller's (``H = 2``) is *sample-major*, samples ``(K, H, A)`` and mean ``(H, A)``: at that
 size the integrator's prefix sums need no layout copy, the blend ``sum_k w_k u_k`` and eq. 25
 are one fused matrix-vector product on a ``(K, H*A)`` view (the joint-major blend is a batched
-product: 56 us against 4 us at ``K = 500``) and nothing is transposed per step. What differs
+product: 56 us against 4 us at ``K = 500``) and nothing is transposed per step; its rollout
+still writes the joint positions and velocities joint-major (``Rollout.x_jm``, ``(2n, K, H)``),
+where the cost terms' sums over the joints are reductions over rows. What differs
 stays in the subclasses: :class:`~hmppi_ros.core.storm.StormPlanner` draws Halton knot noise,
 keeps the previous best and parks the base; :class:`~hmppi_ros.core.energy.EnergyController`
 draws Gaussian noise, integrates eq. 1's desired state and smooths the base command.
