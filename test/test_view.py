@@ -6,6 +6,7 @@ checked against yourdfpy's, an independent implementation, on the Panda URDF the
 
 import io
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -170,3 +171,38 @@ def test_robot_model_rejects_a_broken_tree():
            '<joint name="j" type="fixed"><parent link="b"/><child link="c"/></joint></robot>')
     with pytest.raises(Exception):
         view.RobotModel(FakeScene(), bad, collision=True)
+
+
+def test_cdr_readers_match_rclpy():
+    pytest.importorskip('rclpy')
+    from nav_msgs.msg import Path
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    from hmppi_ros.ros import msgs, viz
+    rng = np.random.default_rng(3)
+    stamp = msgs.to_stamp(12.5)
+    roll = viz.rollout_markers(stamp, rng.random((5, 7, 3)), rng.random(5))
+    # Fields the planner leaves empty, filled here, shift every offset after them.
+    roll.markers[2].text = 'odd text'
+    roll.markers[3].ns = 'a namespace'
+    roll.markers[3].colors = [viz._color((1.0, 0.0, 0.0))]
+    roll.markers[4].texture.data = [1, 2, 3]
+    roll.markers[4].mesh_file.filename = 'm.stl'
+    roll.markers.extend(viz.arrow_markers(stamp, [((0, 0, 0), (1, 2, 3))]).markers)
+    data = serialize_message(roll)
+    want = viz.marker_lines(deserialize_message(data, MarkerArray))   # float32 colours
+    got = view.cdr_marker_lines(data)
+    assert got[0].shape == (5, 7, 3)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    empty = view.cdr_marker_lines(serialize_message(MarkerArray()))
+    assert empty[0].shape == (0, 2, 3)
+    path = viz.path_msg(stamp, rng.random((9, 3)), frame_id='wld',
+                        rotations=np.tile(np.eye(3), (9, 1, 1)), times=np.arange(9) * 0.1)
+    assert np.array_equal(view.cdr_path_positions(serialize_message(path)),
+                          viz.path_positions(path))
+    assert view.cdr_path_positions(serialize_message(Path())).shape == (0, 3)
+    with pytest.raises((ValueError, struct.error)):
+        view.cdr_path_positions(serialize_message(path)[:-20])
+    with pytest.raises((ValueError, struct.error)):
+        view.cdr_marker_lines(serialize_message(path))

@@ -169,6 +169,8 @@ def test_page_of_a_running_stack(start_stack, tmp_path):
         text = (tmp_path / 'view.log').read_text(errors='replace')
     assert code == 0, text
     assert 'Traceback' not in text, text
+    # The planner's path and rollouts were read from their bytes (no fallback to rclpy).
+    assert 'deserialising with rclpy' not in text, text
 
     for name, img in (('view_robot.png', on), ('view_robot_hidden.png', off)):
         from matplotlib.image import imsave

@@ -18,8 +18,11 @@ Cheap by construction: the view never spins an executor on the 1 kHz ``joint_sta
 subscriptions are best-effort, depth 1 (DDS keeps only the newest sample in the reader) and the
 render loop *takes* the newest sample of each topic ``--rate`` times a second (30 by default),
 so Python touches 30 joint states a second, not 1000. Only what changed since the last tick is
-sent to the browser: the arm's actuated joint frames (one rotation each), the base pose, and
-the planner's lines when a new plan came.
+sent to the browser: the arm's actuated joint frames (one rotation each, all computed in one
+numpy pass), the base pose, the planner's lines when a new plan moved them, the trails at
+10 Hz. The planner's ``Path`` and ``MarkerArray`` are taken serialised and their points read
+from the bytes (rclpy would build one Python object per nested message: most of the view's
+CPU before).
 
 ``--replay FILE.mcap`` plays a recording of ``hmppi record`` through the same scene, in real time
 (``--speed``), looping; the recording's ``robot_description`` draws the robot.
@@ -34,6 +37,7 @@ import math
 import os
 import signal
 from pathlib import Path
+import struct
 import subprocess
 import sys
 import threading
@@ -71,6 +75,13 @@ TOPICS = {
     'goal': ('goal_pose', 'geometry_msgs/msg/PoseStamped'),
 }
 DIAGNOSTICS = ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
+# Taken serialised and read with struct/numpy (cdr_path_positions, cdr_marker_lines): the
+# planner's big messages.
+RAW_KEYS = ('path', 'rollouts')
+# Lines are resent only when a point moved more than this, m (a still plan sends nothing).
+LINE_TOL_M = 5e-4
+# The trails are redrawn at most this often, s (the hand trail ages every tick).
+TRAIL_PERIOD_S = 0.1
 
 
 # --------------------------------------------------------------------------------------------
@@ -161,6 +172,28 @@ def matrix_to_wxyz(r):
     q = np.asarray(q)
     q /= np.linalg.norm(q)
     return q if q[0] >= 0.0 else -q
+
+
+def set_wxyz(handle, wxyz):
+    """Set a viser scene node's orientation, already known to have changed.
+
+    viser's ``wxyz`` setter casts the value and compares it with ``np.allclose`` (about 100 us
+    a call here); the robot's joints are compared once for all in :meth:`RobotModel.update`, so
+    this queues viser's own orientation message directly (18 us). Objects without viser 1.1's
+    internals (other viser versions, test doubles) get the public setter.
+
+    :param handle: scene node handle
+    :param wxyz: unit quaternion (w, x, y, z), a list of floats
+    """
+    impl = getattr(handle, '_impl', None)
+    message = getattr(sys.modules.get('viser._messages'), 'SetOrientationMessage', None)
+    queue = getattr(getattr(impl, 'api', None), '_queue_scene_message', None)
+    if message is None or queue is None or getattr(impl, 'wxyz', None) is None or \
+            getattr(impl, 'removed', True):   # a removed node: viser's setter says so
+        handle.wxyz = wxyz
+        return
+    impl.wxyz[:] = wxyz
+    queue(message(impl.name, tuple(wxyz)))
 
 
 def world_shapes(data):
@@ -256,6 +289,115 @@ class Trail:
     def array(self):
         """Return the points, ``(P, 3)``."""
         return np.asarray(self.points, dtype=float).reshape(-1, 3)
+
+
+# Serialised ROS 2 messages read with struct/numpy. The planner's Path and MarkerArray arrive 10
+# times a second with hundreds of nested messages each, and rclpy builds one Python object per
+# nested message (about 8 ms for 32 rollouts of 20 points on an idle core, 30 ms loaded); their
+# bytes read in a fraction of that. Plain CDR, little endian (ROS 2's encapsulation 0x0001):
+# primitives aligned to their size counted from the end of the 4-byte header, a string is its
+# uint32 length (NUL included) and bytes, a sequence its uint32 count and elements.
+_U32 = struct.Struct('<I')
+_MARKER_KIND = struct.Struct('<iii')   # id, type, action
+_RGB = struct.Struct('<3f')
+_XYZ = struct.Struct('<3d')
+_LINE_STRIP, _ADD = 4, 0               # visualization_msgs/Marker.LINE_STRIP, .ADD
+
+
+def _cdr_start(buf):
+    if len(buf) < 4 or buf[0] != 0 or buf[1] != 1:
+        raise ValueError('not a CDR little-endian message')
+    return 4
+
+
+def _cdr_count(buf, o):
+    """Read a uint32 (aligned to 4) at ``o``; return ``(value, offset after it)``."""
+    o += -o & 3
+    return _U32.unpack_from(buf, o)[0], o + 4
+
+
+def _cdr_string(buf, o):
+    """Skip a string (or a byte sequence) at ``o``; return the offset after it."""
+    n, o = _cdr_count(buf, o)
+    return o + n
+
+
+def _cdr_header(buf, o):
+    """Skip a ``std_msgs/Header`` (stamp, frame_id) at ``o``."""
+    o += -o & 3
+    return _cdr_string(buf, o + 8)
+
+
+def _cdr_end(buf, o):
+    if not 0 <= len(buf) - o < 4:
+        raise ValueError(f'CDR: read {o} of {len(buf)} bytes')
+
+
+def cdr_path_positions(buf):
+    """The ``(N, 3)`` positions of a serialised ``nav_msgs/Path`` (as ``viz.path_positions``).
+
+    :param buf: ``bytes`` of the message
+    :raises ValueError: when the bytes are not such a message
+    :raises struct.error: when they end early
+    """
+    o = _cdr_header(buf, _cdr_start(buf))
+    n, o = _cdr_count(buf, o)
+    out = np.empty((n, 3))
+    for i in range(n):
+        o = _cdr_header(buf, o)
+        o += (4 - o) & 7
+        out[i] = _XYZ.unpack_from(buf, o)
+        o += 56                         # position, orientation
+    _cdr_end(buf, o)
+    return out
+
+
+def cdr_marker_lines(buf):
+    """Read the LINE_STRIPs of a serialised ``MarkerArray`` (as ``viz.marker_lines``).
+
+    :param buf: ``bytes`` of the message
+    :returns: ``(points (n, P, 3), rgb (n, 3))`` of the strips with the most common length
+    :raises ValueError: when the bytes are not such a message
+    :raises struct.error: when they end early
+    """
+    count, o = _cdr_count(buf, _cdr_start(buf))
+    strips = []
+    for _ in range(count):
+        o = _cdr_header(buf, o)
+        o = _cdr_string(buf, o)         # ns
+        o += -o & 3
+        _, kind, action = _MARKER_KIND.unpack_from(buf, o)
+        o += 12
+        o += ((4 - o) & 7) + 80         # pose (7 doubles), scale (3)
+        rgb = _RGB.unpack_from(buf, o)
+        o += 16 + 8 + 1                 # color (4 floats), lifetime, frame_locked
+        n, o = _cdr_count(buf, o)       # points
+        pts = None
+        if n:
+            o += (4 - o) & 7
+            pts = np.frombuffer(buf, '<f8', 3 * n, o)
+            o += 24 * n
+        n, o = _cdr_count(buf, o)       # colors
+        o += 16 * n
+        o = _cdr_string(buf, o)         # texture_resource
+        o = _cdr_header(buf, o)         # texture: header, format, data
+        o = _cdr_string(buf, o)
+        o = _cdr_string(buf, o)
+        n, o = _cdr_count(buf, o)       # uv_coordinates
+        o += 8 * n
+        for _ in range(4):              # text, mesh_resource, mesh_file (filename, data)
+            o = _cdr_string(buf, o)
+        o += 1                          # mesh_use_embedded_materials
+        if kind == _LINE_STRIP and action == _ADD and pts is not None and pts.size >= 6:
+            strips.append((pts.reshape(-1, 3), rgb))
+    _cdr_end(buf, o)
+    if not strips:
+        return np.zeros((0, 2, 3)), np.zeros((0, 3))
+    lengths = [p.shape[0] for p, _ in strips]
+    n = max(set(lengths), key=lengths.count)
+    strips = [s for s in strips if s[0].shape[0] == n]
+    return (np.stack([p for p, _ in strips]).astype(float),
+            np.array([c for _, c in strips], dtype=float))
 
 
 @dataclass
@@ -378,7 +520,6 @@ class RobotModel:
                 # OBJ materials (no image) would otherwise not show.
                 self.meshes.append(scene.add_mesh_simple(name, m.vertices, m.faces,
                                                          color=mesh_color(m)))
-        self.last = {}
 
     def _link_of(self, graph, node):
         parents = graph.graph.transforms.parents
@@ -393,30 +534,73 @@ class RobotModel:
         """Actuated joints the model moves."""
         return list(self.joints)
 
+    def _arrays(self):
+        """Per-joint constants of the one-pass FK, built on first use."""
+        joints = list(self.joints.values())
+        self._handles = [j[0] for j in joints]
+        self._prismatic = np.array([j[1] == 'prismatic' for j in joints])
+        axes = np.array([j[3] for j in joints], dtype=float).reshape(-1, 3)
+        norm = np.linalg.norm(axes, axis=1, keepdims=True)
+        self._axes = np.where(norm > 1e-12, axes / np.maximum(norm, 1e-12), 0.0)
+        self._origin_q = np.array([matrix_to_wxyz(j[2][:3, :3]) for j in joints]).reshape(-1, 4)
+        self._origin_t = np.array([j[2][:3, 3] for j in joints]).reshape(-1, 3)
+        self._origin_r = np.array([j[2][:3, :3] for j in joints]).reshape(-1, 3, 3)
+        self._last_q = np.full(len(joints), np.inf)
+        self._index = {}
+
+    def _columns(self, names):
+        """Map a joint state's names to (its columns, our joints), cached per name list."""
+        key = tuple(names)
+        got = self._index.get(key)
+        if got is None:
+            order = {n: i for i, n in enumerate(self.joints)}
+            pairs = [(c, order[n]) for c, n in enumerate(key) if n in order]
+            got = (np.array([c for c, _ in pairs], dtype=int),
+                   np.array([j for _, j in pairs], dtype=int))
+            self._index[key] = got
+        return got
+
     def update(self, names, positions, tol=1e-4):
         """Move the joints named in a joint state (others keep their pose).
+
+        One numpy pass computes every moved joint's local rotation (the origin's quaternion
+        times the axis-angle one) or translation; only joints that moved more than ``tol``
+        since the last update are sent.
 
         :param names: joint names
         :param positions: their positions, rad (m for prismatic)
         :param tol: skip joints that moved less than this since the last update
         :returns: number of frames updated
         """
-        n = 0
-        for name, q in zip(names, positions):
-            j = self.joints.get(name)
-            if j is None:
-                continue
-            q = float(q)
-            if not math.isfinite(q) or abs(self.last.get(name, math.inf) - q) < tol:
-                continue
-            self.last[name] = q
-            handle, kind, origin, axis = j
-            if kind == 'prismatic':
-                handle.position = origin[:3, 3] + origin[:3, :3] @ (axis * q)
+        if not hasattr(self, '_index'):
+            self._arrays()
+        cols, idx = self._columns(names)
+        if not idx.size:
+            return 0
+        q = np.asarray(positions, dtype=float)[cols]
+        moved = np.isfinite(q) & ~(np.abs(self._last_q[idx] - q) < tol)
+        if not moved.any():
+            return 0
+        idx, q = idx[moved], q[moved]
+        self._last_q[idx] = q
+        # Revolute: origin (w, v) times (cos(q/2), sin(q/2) axis), Hamilton product.
+        half = 0.5 * q
+        bw, bv = np.cos(half), np.sin(half)[:, None] * self._axes[idx]
+        aw, av = self._origin_q[idx, 0], self._origin_q[idx, 1:]
+        wxyz = np.empty((idx.size, 4))
+        wxyz[:, 0] = aw * bw - np.einsum('ij,ij->i', av, bv)
+        wxyz[:, 1:] = aw[:, None] * bv + bw[:, None] * av + np.cross(av, bv)
+        wxyz *= np.where(wxyz[:, :1] < 0.0, -1.0, 1.0)
+        prismatic = self._prismatic[idx]
+        if prismatic.any():
+            shift = np.einsum('ijk,ik->ij', self._origin_r[idx], self._axes[idx] * q[:, None])
+            pos = self._origin_t[idx] + shift
+        for k, j in enumerate(idx.tolist()):
+            if prismatic[k]:
+                self._handles[j].position = pos[k]
             else:
-                handle.wxyz = matrix_to_wxyz(origin[:3, :3] @ axis_angle_matrix(axis, q))
-            n += 1
-        return n
+                set_wxyz(self._handles[j], wxyz[k].tolist())
+        return int(idx.size)
 
     def set_base(self, position, quat_xyzw):
         """Place the robot root (odom's base_link pose on the mobile base).
@@ -485,6 +669,7 @@ class SceneView:
                                               (240, 170, 0), thickness=0.003, visible=False)
         self.push_arrows = None
         self.ft_arrow = None
+        self.cdr_failed = set()
         self.ee_pose = None
         self.last_time = None
         for s in shapes:
@@ -652,11 +837,11 @@ class SceneView:
                 self.goal.position = (p.position.x, p.position.y, p.position.z)
                 self.goal.wxyz = quat_xyzw_to_wxyz((p.orientation.x, p.orientation.y,
                                                     p.orientation.z, p.orientation.w))
-            self._draw_trails()
+            now = time.monotonic()
+            self._draw_trails(now)
             if snap.diagnostics:
                 self._draw_status(snap.diagnostics)
             self.frames += 1
-            now = time.monotonic()
             if now - self.counter_shown >= COUNTER_PERIOD_S:
                 # The counter is text in the panel: re-rendered by the page at 5 Hz, not 30.
                 self.counter_shown = now
@@ -666,23 +851,50 @@ class SceneView:
                     f' · {snap.note}' if snap.note else '')
 
     counter_shown = 0.0
+    trails_shown = 0.0
+
+    def _read(self, msg, cdr_reader, reader, key):
+        """Decode a message the source may give serialised (:data:`RAW_KEYS`)."""
+        if not isinstance(msg, (bytes, bytearray, memoryview)):
+            return reader(msg)
+        try:
+            return cdr_reader(msg)
+        except (ValueError, struct.error) as exc:   # a layout we do not know: rclpy's way
+            if key not in self.cdr_failed:
+                self.cdr_failed.add(key)
+                print(f'[view] {key}: {exc}; deserialising with rclpy', file=sys.stderr,
+                      flush=True)
+            from rclpy.serialization import deserialize_message
+            return reader(deserialize_message(bytes(msg),
+                                              common.message_class(TOPICS[key][1])))
+
+    @staticmethod
+    def _same(a, b, tol=LINE_TOL_M):
+        return a is not None and a.shape == b.shape and bool(np.all(np.abs(a - b) <= tol))
 
     def _draw_path(self, msg):
         from ..ros.viz import path_positions
-        seg = polyline_segments(path_positions(msg))
+        seg = polyline_segments(self._read(msg, cdr_path_positions, path_positions, 'path'))
         self.path_has_data = seg.shape[0] > 0
-        if self.path_has_data:
+        if self.path_has_data and not self._same(self.path_sent, seg):
             self.path.points = seg
+            self.path_sent = seg
         self.path.visible = self.path_has_data and bool(self.layers['plan'].value)
 
     def _draw_rollouts(self, msg):
         from ..ros.viz import marker_lines
-        seg, col = strips_segments(*marker_lines(msg))
-        self.rollouts_has_data = seg.shape[0] > 0
-        if self.rollouts_has_data:
+        pts, rgb = self._read(msg, cdr_marker_lines, marker_lines, 'rollouts')
+        self.rollouts_has_data = pts.shape[0] > 0
+        if self.rollouts_has_data and not (self._same(self.rollouts_sent[0], pts)
+                                           and self._same(self.rollouts_sent[1], rgb, 1e-3)):
+            seg, col = strips_segments(pts, rgb)
             self.rollouts.points = seg
             self.rollouts.colors = col
+            self.rollouts_sent = (pts, rgb)
         self.rollouts.visible = self.rollouts_has_data and bool(self.layers['plan'].value)
+
+    path_sent = None
+    rollouts_sent = (None, None)
 
     def _draw_pushes(self, msg):
         from ..ros.viz import marker_arrows
@@ -710,13 +922,20 @@ class SceneView:
             self.ft_arrow = self.server.scene.add_arrows(
                 '/forces/ft', pts, (0, 170, 220), shaft_radius=0.004, head_radius=0.01,
                 head_length=0.025, visible=bool(self.layers['forces'].value))
-        else:
+        elif not self._same(self.ft_sent, pts):
             self.ft_arrow.points = pts
+        else:
+            return
+        self.ft_sent = pts
         self.ft_text = f'F/T {np.linalg.norm(f):.1f} N'
 
     ft_text = ''
+    ft_sent = None
 
-    def _draw_trails(self):
+    def _draw_trails(self, now):
+        if now - self.trails_shown < TRAIL_PERIOD_S:
+            return
+        self.trails_shown = now
         on = bool(self.layers['trails'].value)
         for trail, line in ((self.base_trail, self.base_line), (self.hand_trail, self.hand_line)):
             if not trail.changed:
@@ -781,7 +1000,8 @@ class LiveSource:
                 continue  # we publish goals; other senders show through /diagnostics
             qos = viz.QOS_LATCHED if key == 'description' else newest
             self.subs[key] = self.node.create_subscription(
-                common.message_class(type_name), topic, lambda _m: None, qos)
+                common.message_class(type_name), topic, lambda _m: None, qos,
+                raw=key in RAW_KEYS)
         self.diag_sub = self.node.create_subscription(
             common.message_class(DIAGNOSTICS[1]), DIAGNOSTICS[0], lambda _m: None,
             bn.QOS_RELIABLE)
