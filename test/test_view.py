@@ -1,5 +1,8 @@
 """hmppi view without a browser or ROS: geometry helpers, world files, trails, the robot model.
 
+The CDR readers of the planner's Path and MarkerArray are checked against rclpy's own
+deserialisation (skipped without rclpy).
+
 The robot model's own forward kinematics (one frame per joint, updated per actuated joint) is
 checked against yourdfpy's, an independent implementation, on the Panda URDF the sim loads.
 """

@@ -293,8 +293,8 @@ class Trail:
 
 # Serialised ROS 2 messages read with struct/numpy. The planner's Path and MarkerArray arrive 10
 # times a second with hundreds of nested messages each, and rclpy builds one Python object per
-# nested message (about 8 ms for 32 rollouts of 20 points on an idle core, 30 ms loaded); their
-# bytes read in a fraction of that. Plain CDR, little endian (ROS 2's encapsulation 0x0001):
+# nested message (3-8 ms for 32 rollouts of 20 points here, 2-7 ms more to read their points);
+# the bytes read in 0.2 ms. Plain CDR, little endian (ROS 2's encapsulation 0x0001):
 # primitives aligned to their size counted from the end of the 4-byte header, a string is its
 # uint32 length (NUL included) and bytes, a sequence its uint32 count and elements.
 _U32 = struct.Struct('<I')
