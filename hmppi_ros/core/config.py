@@ -537,6 +537,18 @@ class PlannerConfig:
                                     'm', lo=0.0)
     base_release_radius: float = param(0.08, 'mobile: a parked base moves again beyond this '
                                        'hand-to-goal distance', 'm', lo=0.0)
+    hold_position_weight: float = param(0.0, 'holding (issue 15, docs/holding.md): once the '
+                                        'hand is within hold_radius of the goal, every rollout '
+                                        'step also costs this weight times its hand-to-goal '
+                                        'distance and the first coasting samples brake the '
+                                        'joint velocity to rest, so the hand stays on the goal '
+                                        'while the orientation converges; 0 off',
+                                        '1/m', lo=0.0)
+    hold_radius: float = param(0.01, 'holding starts when the hand is within this distance of '
+                               'the goal (and within goal_orientation_tolerance)', 'm',
+                               lo=0.0)
+    hold_release_radius: float = param(0.03, 'holding ends beyond this hand-to-goal distance '
+                                       '(hysteresis; a new goal ends it too)', 'm', lo=0.0)
     max_acceleration: float = param(5.0, 'action bound on |qdd|', 'rad/s^2', lo=0.01)
     base_noise_std: list = param([0.3, 0.3, 0.5], 'std of base velocity noise vx, vy, w',
                                  'm/s, m/s, rad/s', lo=0.0, length=3)

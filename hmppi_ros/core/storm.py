@@ -25,7 +25,12 @@ Ours, beyond STORM (each measured in closed loop, see the tests): the noise libr
 equal groups at several std scales (``noise_scales``; one scale reached 1 of 20 goals, three
 reach all of them); on the mobile base a third of the samples perturb only the arm and a third
 only the base (``split_noise``), and the base parks once the hand is within
-``base_park_radius`` of the goal so the arm alone holds it.
+``base_park_radius`` of the goal so the arm alone holds it. Holding (``hold_position_weight``
+> 0, issue 15, docs/holding.md): once the hand is within ``hold_radius`` of the goal, every
+rollout step also costs ``hold_position_weight * |p_hand - p_goal|`` and the first coasting
+samples brake the measured joint velocity to rest (:attr:`StormPlanner.BRAKE_TIMES`), until the
+hand strays beyond ``hold_release_radius``: a coasting mean kept the arm's arrival velocity in a
+self-motion that turns the hand, and the pose cone traded millimetres of position for it.
 The action is the joint acceleration, plus the base twist ``vx, vy, w`` (base frame) on the
 mobile base, so the state is ``[theta, theta_dot, x, y, yaw]`` (eq. 2-3).
 """
@@ -55,7 +60,7 @@ class Plan:
     :param info: diagnostics: ``cost`` (best sampled discounted cost), ``mean_cost`` (that of
         the incoming mean), ``ess`` (effective sample size ``1 / sum w^2``), ``compute_ms``,
         ``temperature`` (beta after this step's ESS adaptation), ``best_index``, ``shift_s``,
-        ``base_parked``, ``cost_terms`` (each term's share of the
+        ``base_parked``, ``holding`` (the hold mode), ``cost_terms`` (each term's share of the
         best sample's discounted cost, name -> float, summing to 1), ``nonfinite_samples``
         and ``nonfinite_resets`` (the core's guard)
     """
@@ -77,6 +82,9 @@ class StormPlanner(MPPI):
 
     :param cfg: :class:`~hmppi_ros.core.config.PlannerConfig`
     """
+
+    #: Holding: braking times (s) of the samples that replace the first coasting ones.
+    BRAKE_TIMES = (0.1, 0.2, 0.3, 0.5, 0.8)
 
     def __init__(self, cfg):
         robot = robot_of(cfg)
@@ -112,6 +120,36 @@ class StormPlanner(MPPI):
         self.park_radius = float(cfg.base_park_radius) if mobile else 0.0
         self.release_radius = max(float(cfg.base_release_radius), self.park_radius)
         self.park_rot = 2.0 * float(cfg.goal_orientation_tolerance)
+        # Holding (ours, issue 15): near the goal the position cone of the pose term trades
+        # against the orientation and posture terms, so the planner moved the hand off a
+        # reached goal by up to centimetres while it refined them. Holding adds a steep
+        # hand-to-goal cost on every step (entered near the goal, left beyond the release
+        # radius).
+        self.hold_weight = float(cfg.hold_position_weight)
+        if any(getattr(t, 'name', '') == 'wipe_path' for t in self.terms):
+            self.hold_weight = 0.0   # a wipe's goal is a placeholder; its path term leads
+        self.hold_radius = float(cfg.hold_radius)
+        self.hold_release = max(float(cfg.hold_release_radius), self.hold_radius)
+        # Entered within the orientation tolerance itself: the hold term slows the orientation's
+        # convergence, and entered at twice it (as parking) 2 of 10 closed-loop goals stayed
+        # just outside the tolerance.
+        self.hold_rot = float(cfg.goal_orientation_tolerance)
+        self.holding = False
+        if self.hold_weight > 0.0 and not self.needs_ee:
+            raise ValueError('hold_position_weight needs a cost term on the hand (pose)')
+        # Holding also replaces coasting samples with braking ones: a coasting mean keeps the
+        # arm's arrival velocity, and a self-motion that leaves the hand point in place (it
+        # turns the hand) wins over every noisy sample, all of which move the hand. Braking
+        # at a constant rate to rest after T s, on all joints in proportion to their velocity,
+        # retraces that motion's direction, so it stops it without moving the hand. Row i of
+        # the profile is the fraction of 1/T of step h spent before T_i.
+        knots = np.asarray(self.knot_times, dtype=float)
+        times = np.asarray(self.BRAKE_TIMES[:self.num_zero], dtype=float)
+        before = np.minimum(knots[None, 1:], times[:, None]) - np.minimum(knots[None, :-1],
+                                                                            times[:, None])
+        before[before < 1e-9] = 0.0                 # knot times in float: no 1e-15 residue
+        prof = before / np.diff(knots)[None, :] / times[:, None]
+        self._brake_profile = torch.as_tensor(prof, **self._opts)          # (B, H)
         # ESS-targeted temperature (ours, issue 17): 0 keeps beta fixed.
         self.beta0 = self.beta
         self.ess_target = float(cfg.ess_target)
@@ -129,6 +167,7 @@ class StormPlanner(MPPI):
         self.noise.reset()
         self._last_time = None
         self.parked = False
+        self.holding = False
         self.set_temperature(self.beta0 if hasattr(self, 'beta0') else self.beta)
 
     def set_temperature(self, beta):
@@ -186,6 +225,8 @@ class StormPlanner(MPPI):
         self.costs.set_goal(torch.as_tensor(p, **self._opts),
                             torch.as_tensor(self.goal_rotation, **self._opts))
         self.parked = False
+        self.holding = False
+        self._goal_p = torch.as_tensor(p, **self._opts).reshape(3, 1)
         return note
 
     def set_state(self, state):
@@ -232,6 +273,10 @@ class StormPlanner(MPPI):
         a[:, 0] = self.mean
         a[:, 1] = self.best
         a[:, 2:s] = 0.0
+        if self.holding and self.num_zero:
+            b = self._brake_profile.shape[0]
+            torch.mul(self._brake_profile[None], -self._qd0[:, None, None],
+                      out=a[:self.n_joints, 2:2 + b])
         torch.addcmul(self.mean[:, None], self.noise.next(), self.std[:, None], out=a[:, s:])
         return self.clamp_(a)
 
@@ -239,9 +284,14 @@ class StormPlanner(MPPI):
         """Roll out joint-major action sequences from the last state; return per-step costs.
 
         :param actions: ``(A, K, H)`` contiguous actions
-        :returns: ``(costs (K, H), rollout)``
+        :returns: ``(costs (K, H), rollout)``; while holding, the costs include the hold term
         """
-        return self.evaluate(actions, self._q0, self._qd0, self._base0)
+        costs, rollout = self.evaluate(actions, self._q0, self._qd0, self._base0)
+        if self.holding:
+            d = rollout.ee.p - self._goal_p                      # (3, K*H), sample-major
+            dist = (d * d).sum(0).sqrt_().view(costs.shape)
+            costs.add_(dist, alpha=self.hold_weight)
+        return costs, rollout
 
     def optimize(self):
         """Run one MPPI iteration from the last :meth:`set_state` and return the plan.
@@ -257,8 +307,8 @@ class StormPlanner(MPPI):
         self._shift(elapsed)
         self._last_time = now
 
-        if self.park_radius > 0.0:
-            self._update_parking()
+        if self.park_radius > 0.0 or self.hold_weight > 0.0:
+            self._update_modes()
         actions = self._sample()
         if self.parked:
             actions[self.n_joints:] = 0.0
@@ -283,6 +333,7 @@ class StormPlanner(MPPI):
             'best_index': best,
             'shift_s': elapsed,
             'base_parked': self.parked,
+            'holding': self.holding,
             'cost_terms': shares,
             **self.guard_info(up),
             'compute_ms': (time.perf_counter() - start) * 1e3,
@@ -290,12 +341,33 @@ class StormPlanner(MPPI):
         command.info = dict(info)
         return Plan(reference=reference, command=command, info=info)
 
-    def _update_parking(self):
+    def _update_modes(self):
+        """Update holding and parking from one hand-to-goal error of the current state."""
+        pos, rot = self.goal_error(self.state)
+        if self.hold_weight > 0.0:
+            self._update_holding(pos, rot)
+        if self.park_radius > 0.0:
+            self._update_parking(pos, rot)
+
+    def _update_holding(self, pos, rot):
+        """Start holding near the goal; stop when the hand strays beyond the release radius.
+
+        :param pos: hand-to-goal distance, m
+        :param rot: orientation error, rad
+        """
+        if not self.holding and pos < self.hold_radius and rot < self.hold_rot:
+            self.holding = True
+        elif self.holding and pos > self.hold_release:
+            self.holding = False
+
+    def _update_parking(self, pos, rot):
         """Park the base when the hand is near the goal; release it when it strays (hysteresis).
 
         Parked, every sample (and so the mean and the reference) has zero base velocity.
+
+        :param pos: hand-to-goal distance, m
+        :param rot: orientation error, rad
         """
-        pos, rot = self.goal_error(self.state)
         n = self.n_joints
         if not self.parked and pos < self.park_radius and rot < self.park_rot:
             self.parked = True
