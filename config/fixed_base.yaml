@@ -44,6 +44,14 @@ hmppi_planner:
     # RMS jerk 9.4 -> 7.5 rad/s^3. (beta 3 with noise std 1.2 halves the jerk in lock-step
     # but failed 0/3 over the loaded ROS stack.)
     temperature: 1.0          # beta of eq. 27
+    # Holding a reached goal (issue 15, docs/holding.md): within hold_radius of the goal every
+    # rollout step also costs hold_position_weight * hand-to-goal distance and braking samples
+    # replace the first coasting ones, until the hand strays beyond hold_release_radius.
+    # Lock-step, built-in goals, from 1 s after the hold to 6 s: max error 3.0-14.1 mm ->
+    # 0.8-1.3 mm, 10/10 reached, median time to goal 1.96 s unchanged.
+    hold_position_weight: 1000.0  # 1/m; 0 turns holding off
+    hold_radius: 0.01             # m
+    hold_release_radius: 0.03     # m
     terminal_pose:
       enabled: true
       position_weight: 100.0  # 1/m, on the last horizon step
