@@ -37,9 +37,10 @@ hmppi_planner:
     goal_orientation: [0.0, 1.0, 0.0, 0.0]    # quaternion x y z w
     costs: [pose, equilibrium, joint_limits, stop, velocity]
     noise_scales: [1.0, 0.3, 0.1]
-    # Holding a reached goal (issue 15, docs/holding.md): off here until measured on this
-    # robot (the fixed base ships 1000). Set hold_position_weight to turn it on.
-    hold_position_weight: 0.0     # 1/m, per-step hand-to-goal cost while holding; 0 off
+    # Holding a reached goal (issue 15, docs/holding.md): lock-step, built-in iiwa goals,
+    # from 1 s after the hold to 6 s: max error 4.3-18.8 -> 1.0-2.3 mm, 10/10 reached,
+    # median time to goal 3.34 -> 2.90 s (the hand no longer leaves the 1 cm ball mid-hold).
+    hold_position_weight: 1000.0  # 1/m, per-step hand-to-goal cost while holding; 0 off
     hold_radius: 0.01             # m, holding starts within this (and the orientation tolerance)
     hold_release_radius: 0.03     # m, and ends beyond this
     pose:
