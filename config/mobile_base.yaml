@@ -31,9 +31,10 @@ hmppi_planner:
             terminal_pose, straight_line, base_smoothness, obstacle]
     max_dt: 0.2               # s, 1.3 s look-ahead: the base needs it to approach far goals
     noise_scales: [1.0, 0.3, 0.1]
-    # Holding a reached goal (issue 15, docs/holding.md): off here until measured on this
-    # robot (the fixed base ships 1000). Set hold_position_weight to turn it on.
-    hold_position_weight: 0.0     # 1/m, per-step hand-to-goal cost while holding; 0 off
+    # Holding a reached goal (issue 15, docs/holding.md): lock-step, built-in mobile goals,
+    # from 1 s after the hold to 6 s: max error 7.7-35.8 -> 1.6-3.9 mm, 10/10 reached,
+    # median time to goal 9.01 -> 8.84 s.
+    hold_position_weight: 1000.0  # 1/m, per-step hand-to-goal cost while holding; 0 off
     hold_radius: 0.01             # m, holding starts within this (and the orientation tolerance)
     hold_release_radius: 0.03     # m, and ends beyond this
     velocity:

@@ -46,9 +46,8 @@ def state(q, qd=None, t=0.0):
 def test_configs_carry_the_hold_settings(name):
     cfg = load_config(config_path(name), 'hmppi_planner')
     assert cfg.hold_release_radius > cfg.hold_radius > 0.0
-    # Shipped on the fixed base and the iiwa (measured, docs/holding.md); the mobile base
-    # lists it, off.
-    assert (cfg.hold_position_weight > 0.0) is (name != 'mobile')
+    # Shipped on all three (measured, docs/holding.md).
+    assert cfg.hold_position_weight > 0.0
     assert PlannerConfig().hold_position_weight == 0.0, 'off by default'
 
 
