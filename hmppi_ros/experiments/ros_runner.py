@@ -267,10 +267,13 @@ class _Trial:
             node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag,
                                      bn.QOS_RELIABLE)
             goal_pub = node.create_publisher(PoseStamped, 'goal_pose', bn.QOS_RELIABLE)
-            # Up means: time flows, the hand pose arrives, torques are being sent and the
+            # Up means: time flows, the hand pose arrives, torques are being sent (in
+            # single_level_1khz the sim tracks the references itself: they are sent) and the
             # planner listens for goals.
+            tracked = self.r.mode == 'single_level_1khz'
             up = obs.spin_until(lambda: (self.now is not None and len(self.samples) > 5
-                                         and len(self.commands) > 5
+                                         and (self.references > 0 if tracked
+                                              else len(self.commands) > 5)
                                          and goal_pub.get_subscription_count() > 0),
                                 STARTUP_TIMEOUT, self.stack)
             if not up:
