@@ -51,6 +51,14 @@ def test_take_returns_the_newest_and_empties_the_history():
     assert sub.handle.entered == sub.handle.calls   # every take inside the handle's guard
 
 
+def test_take_all_with_info_keeps_the_middleware_info_of_each_sample():
+    sub = FakeSubscription()
+    r = Reader(sub, depth=4)
+    sub.handle.queue.extend(['a', 'b'])
+    assert r.take_all_with_info() == [('a', {'info': True}), ('b', {'info': True})]
+    assert r.taken == 2 and r.take_all_with_info() == []
+
+
 def test_take_all_is_oldest_first_and_bounded_by_depth():
     sub = FakeSubscription()
     r = Reader(sub, depth=3)

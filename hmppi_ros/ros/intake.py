@@ -48,11 +48,27 @@ class Reader:
         self.closed = False
 
     def _take_one(self):
-        """Return the oldest held sample and remove it from the history, or None."""
+        """Return the oldest held ``(sample, info)`` and remove it from the history, or None."""
         sub = self.subscription
         with sub.handle:
-            got = sub.handle.take_message(sub.msg_type, sub.raw)
-        return None if got is None else got[0]
+            return sub.handle.take_message(sub.msg_type, sub.raw)
+
+    def take_all_with_info(self):
+        """Return the held ``(sample, info)`` pairs, oldest first (see :meth:`take_all`).
+
+        ``info`` is the middleware's message info as rclpy gives it: ``source_timestamp`` and
+        ``received_timestamp`` (ns, system clock), the publication sequence number.
+        """
+        out = []
+        if self.closed:
+            return out
+        for _ in range(self.depth):
+            got = self._take_one()
+            if got is None:
+                break
+            out.append(got)
+        self.taken += len(out)
+        return out
 
     def take_all(self):
         """Return the held samples, oldest first (empty when none arrived since the last take).
@@ -60,16 +76,7 @@ class Reader:
         At most ``depth`` samples: one that arrives while they are taken waits for the next
         call, so a fast stream never keeps the caller in this loop.
         """
-        out = []
-        if self.closed:
-            return out
-        for _ in range(self.depth):
-            msg = self._take_one()
-            if msg is None:
-                break
-            out.append(msg)
-        self.taken += len(out)
-        return out
+        return [msg for msg, _ in self.take_all_with_info()]
 
     def take(self):
         """Return the newest sample since the last take, or None when none arrived."""
