@@ -184,11 +184,12 @@ class _Trial:
         self.odom = None
         self.ref = None
         self.samples = []       # (t, pos, quat, q, qd, effort, base, ref_q, ref_base)
-        self.commands = []      # (sim t, wall t)
+        self.commands = []      # (sim t, wall t): sim t of the take, wall t of the receipt
         self.references = 0
         self.diags = []
         self.clock_msgs = 0
         self.js_reader = None   # joint_states, taken at each 100 Hz ee_pose (not 1 kHz calls)
+        self.cmd_reader = None  # effort_controller/commands, taken there too (not 500 calls)
 
     # ------------------------------------------------------------------ callbacks
     def on_clock(self, msg):
@@ -208,8 +209,12 @@ class _Trial:
         except ValueError:
             pass
 
-    def on_cmd(self, msg):
-        self.commands.append((self.now, time.perf_counter()))
+    def take_commands(self):
+        """Record the torque commands received since the last take (at 100 Hz, not 500)."""
+        if self.cmd_reader is None:
+            return
+        for _, info in self.cmd_reader.take_all_with_info():
+            self.commands.append((self.now, info['received_timestamp'] * 1e-9))
 
     def on_diag(self, msg):
         from ..ros import msgs
@@ -217,6 +222,7 @@ class _Trial:
 
     def on_pose(self, msg):
         from ..ros import msgs
+        self.take_commands()
         js = self.js_reader.take() if self.js_reader is not None else None
         if js is not None:
             self.js = js
@@ -245,6 +251,8 @@ class _Trial:
         from trajectory_msgs.msg import JointTrajectory
         from diagnostic_msgs.msg import DiagnosticArray
 
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
         from ..ros import base_node as bn
         from ..ros import msgs
         from ..ros.intake import Intake
@@ -262,8 +270,11 @@ class _Trial:
                 node.create_subscription(Odometry, 'odom', self.on_odom, bn.QOS_SENSOR)
             node.create_subscription(JointTrajectory, 'reference_trajectory', self.on_ref,
                                      bn.QOS_RELIABLE)
-            node.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                     self.on_cmd, bn.QOS_RELIABLE)
+            # Deep enough for 1 kHz commands over six 100 Hz ee_pose periods.
+            self.cmd_reader = intake.reader(
+                Float64MultiArray, 'effort_controller/commands',
+                QoSProfile(depth=64, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.RELIABLE))
             node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag,
                                      bn.QOS_RELIABLE)
             goal_pub = node.create_publisher(PoseStamped, 'goal_pose', bn.QOS_RELIABLE)
@@ -282,7 +293,7 @@ class _Trial:
             return self._trial(obs, goal_pub, msgs)
         finally:
             intake.close()
-            self.js_reader = None
+            self.js_reader = self.cmd_reader = None
             obs.close()
 
     def _trial(self, obs, goal_pub, msgs):
