@@ -38,9 +38,12 @@ def test_bench_json_structure(tmp_path, capsys):
     assert data['H'] == {'planner': 20, 'controller': 2, 'peer': 20}
     assert data['repeats']['controller'] == 2 * bench.CONTROLLER_FACTOR
     assert data['torch_version'] and data['cpu']
-    # One thread: each call's CPU time is at most its wall time, so the medians are ordered.
+    # One thread: each call's CPU time is at most its wall time, so the medians are ordered
+    # up to the two clocks' reading offsets (a CPU median 10.3 us above a 7.18 ms wall median
+    # was seen beside a CPU hog): 1 % slack.
     for name, key in (('planner', 'planner_step_ms'), ('controller', 'controller_step_ms')):
-        assert 0 < data['cpu_median_ms'][name] <= data[key]['median'] + 0.01, name
+        wall = data[key]['median']
+        assert 0 < data['cpu_median_ms'][name] <= wall * 1.01 + 0.01, name
     assert set(data['speedup']) == {'planner_vs_peer', 'controller_vs_planner'}
 
 

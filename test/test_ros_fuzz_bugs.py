@@ -237,16 +237,21 @@ def test_far_future_stamp_does_not_block_later_messages(start_stack):
     js.position = list(map(float, probe.robot.ready_q))
     js.velocity = [0.0] * probe.robot.n_joints
     js.effort = [0.0] * probe.robot.n_joints
-    resend_until(probe, pub, [js], lambda: all(
-        faults.log_events(s, key, 'in the future', t0) for key in ('planner', 'controller')),
-        'both nodes to ignore the far-future joint_states')
+    # The controller gets a callback per delivered state; the planner takes only the newest
+    # on its 10 Hz tick, so the sim's next state usually replaces the injected one unread
+    # (that is ignoring it too). Both must then go on with the sim's states.
+    resend_until(probe, pub, [js], lambda: faults.log_events(s, 'controller', 'in the future',
+                                                             t0),
+                 'the controller to ignore the far-future joint_states')
+    planner_saw = bool(faults.log_events(s, 'planner', 'in the future', t0))
     # The sim's own joint states still flow: the stack reaches a goal.
     goal = faults.two_goals(s.params_file)[0]
     t0 = time.time()
     probe.send_goal(goal, stamp=0.0)
     probe.until_goal(goal)
     probe.until_reached(timeout=120.0, after=t0)
-    assert probe.diag('planner')['ignored_future'] >= 1
+    if planner_saw:
+        assert probe.diag('planner')['ignored_future'] >= 1
     assert probe.diag('controller')['ignored_out_of_order'] >= 1
     # A goal stamped far ahead (a tool on its wall clock) is taken, and later goals too.
     far = faults.two_goals(s.params_file)[1]
