@@ -149,14 +149,19 @@ def test_joint_major_rollout_keeps_its_planes_and_state_rows_match():
     torch.testing.assert_close(state_rows(r.q)[7], r.q[1, 3])
 
 
-@pytest.mark.parametrize('dt', [[0.02, 0.02], [0.1, 0.2, 0.3]])
-def test_sample_major_rollout_matches_the_loop(dt):
-    # The controller's kernel (prefix sums on (K, H, A)) against the same loop, uniform and not.
-    rng = np.random.default_rng(5)
+def mobile_problem(seed, dt):
+    """Return ``(dt, actions (4, H, 10), q0, qd0, base0)`` of a seeded mobile rollout."""
+    rng = np.random.default_rng(seed)
     dt = np.asarray(dt)
     actions = rng.normal(size=(4, len(dt), 10))
     q0, qd0 = rng.normal(size=7), rng.normal(size=7)
-    base0 = np.array([0.3, -0.1, 3.0])
+    return dt, actions, q0, qd0, np.array([0.3, -0.1, 3.0])
+
+
+@pytest.mark.parametrize('dt', [[0.02, 0.02], [0.1, 0.2, 0.3]])
+def test_sample_major_rollout_matches_the_loop(dt):
+    # The controller's kernel (prefix sums on (K, H, A)) against the same loop, uniform and not.
+    dt, actions, q0, qd0, base0 = mobile_problem(5, dt)
     r = Integrator(dt, mobile=True, dtype=torch.float64).rollout_sample_major(
         torch.tensor(q0), torch.tensor(qd0), torch.tensor(actions), torch.tensor(base0))
     q, qd, base = loop_rollout(q0, qd0, actions[..., :7], dt, base0, actions[..., 7:])
@@ -170,11 +175,7 @@ def test_sample_major_rollout_matches_the_loop(dt):
 @pytest.mark.parametrize('dt', [[0.02, 0.02], [0.1, 0.2, 0.3]])
 def test_sample_major_rollout_into_joint_major_state_matches_the_loop(dt):
     # The controller's kernel writing q and qd straight into one [q; qd] joint-major buffer.
-    rng = np.random.default_rng(6)
-    dt = np.asarray(dt)
-    actions = rng.normal(size=(4, len(dt), 10))
-    q0, qd0 = rng.normal(size=7), rng.normal(size=7)
-    base0 = np.array([0.3, -0.1, 3.0])
+    dt, actions, q0, qd0, base0 = mobile_problem(6, dt)
     integ = Integrator(dt, mobile=True, dtype=torch.float64)
     r = integ.rollout_sample_major(torch.tensor(q0), torch.tensor(qd0), torch.tensor(actions),
                                    torch.tensor(base0), joint_major_state=True)
